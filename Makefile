@@ -1,0 +1,58 @@
+# hmpo: every target runs inside the project's virtual environment (.venv).
+# TORCH is a pip requirement: a GPU user can pick another build, e.g.
+#   make test TORCH="torch==2.13.0 --index-url https://download.pytorch.org/whl/cu124"
+PYTHON ?= python3
+VENV ?= .venv
+TORCH ?= torch==2.13.0
+DATASET ?= demo
+DATA_ROOT ?= data/demo
+DEMO_ROOT ?= data/demo
+WORKERS ?= 2
+
+PY := $(VENV)/bin/python
+HMPO := $(VENV)/bin/hmpo
+STAMP := $(VENV)/.hmpo-installed
+
+.PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval clean
+
+$(STAMP): pyproject.toml Makefile
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(TORCH)
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $@
+
+venv: $(STAMP)
+
+lint: venv
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: venv
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+test: lint
+	$(PY) -m pytest -q
+
+demo-data: venv
+	$(HMPO) demo-data --root $(DEMO_ROOT) --workers $(WORKERS)
+
+# The demo end to end on the embedded default dataset. For now: build it and
+# read it back through the Watch-n-Patch reader; later issues add augment,
+# train, eval and plan-eval to this chain.
+demo: venv
+	$(HMPO) demo --root $(DEMO_ROOT) --workers $(WORKERS)
+
+inspect: venv
+	$(HMPO) inspect --dataset $(DATASET) --root $(DATA_ROOT)
+
+bench: venv
+	$(PY) -m bench.run
+
+# Filled in by later issues; until then they say so and fail.
+augment train eval plan-eval: venv
+	@echo "make $@: not built yet (see the open issues); nothing was run." >&2; exit 2
+
+clean:
+	rm -rf runs .pytest_cache .ruff_cache

@@ -1,0 +1,40 @@
+"""The ``hmpo`` command: one subcommand per job, each living next to the code it runs."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# subcommand -> ("module:function", help). Functions take the remaining argv
+# and return an exit code; importing lazily keeps `hmpo --help` instant.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "inspect": ("loaders.inspect:main", "print what a reader sees in a raw dataset"),
+    "demo-data": ("hmpo.demo.build:main", "build the embedded demo dataset"),
+    "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
+}
+
+
+def _usage() -> str:
+    width = max(map(len, COMMANDS))
+    lines = ["usage: hmpo COMMAND [ARGS...]", "", "commands:"]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items()]
+    lines += ["", "Run `hmpo COMMAND --help` for a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"hmpo: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module_name, function_name = COMMANDS[name][0].split(":")
+    function = getattr(importlib.import_module(module_name), function_name)
+    return int(function(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

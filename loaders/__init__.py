@@ -1,0 +1,28 @@
+"""Dataset readers and writers (one per on-disk format) and, later, the torch Dataset.
+
+``get_reader("watchnpatch", root)`` returns the reader for a format; every
+reader returns :class:`loaders.sequence.Sequence` objects.
+"""
+
+from loaders.base import DatasetReader, get_reader, reader_names, resolve_inside
+from loaders.sequence import (
+    INFERRED,
+    NOT_TRACKED,
+    TRACKED,
+    DatasetFormatError,
+    QuarantinedFrame,
+    Sequence,
+)
+
+__all__ = [
+    "DatasetReader",
+    "DatasetFormatError",
+    "INFERRED",
+    "NOT_TRACKED",
+    "QuarantinedFrame",
+    "Sequence",
+    "TRACKED",
+    "get_reader",
+    "reader_names",
+    "resolve_inside",
+]

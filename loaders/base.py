@@ -1,0 +1,102 @@
+"""The reader interface and the registry that picks a reader by dataset name."""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from hmpo.camera import PinholeCamera
+from hmpo.skeletons import JointSet
+from loaders.sequence import DatasetFormatError, Sequence
+
+
+def resolve_inside(root: Path, relative: str) -> Path:
+    """``root / relative``, refusing paths that escape the dataset root."""
+    root = Path(root).resolve()
+    path = (root / relative).resolve()
+    if path != root and root not in path.parents:
+        raise DatasetFormatError(relative, f"path escapes the dataset root {root}")
+    return path
+
+
+class DatasetReader(abc.ABC):
+    """Reads one on-disk dataset format into :class:`~loaders.sequence.Sequence` objects.
+
+    One subclass per format, chosen by name through :func:`get_reader`. Readers
+    index skeletons and labels eagerly and images lazily.
+    """
+
+    name: str
+    joint_set: JointSet
+    fps: float
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DatasetFormatError(self.root, "dataset root is not a directory")
+
+    @property
+    @abc.abstractmethod
+    def colour_camera(self) -> PinholeCamera: ...
+
+    @property
+    @abc.abstractmethod
+    def depth_camera(self) -> PinholeCamera: ...
+
+    @property
+    def depth_to_colour(self) -> np.ndarray:
+        """Translation (m) from the depth optical frame to the colour optical frame."""
+        return np.zeros(3)
+
+    @abc.abstractmethod
+    def sequence_names(self) -> list[str]:
+        """Names of all sequences, sorted."""
+
+    @abc.abstractmethod
+    def read_sequence(self, name: str) -> Sequence:
+        """Index one sequence: frames, timestamps, skeletons, labels, quarantine."""
+
+    @abc.abstractmethod
+    def load_colour(self, relative_path: str) -> np.ndarray:
+        """(H, W, 3) uint8 RGB image."""
+
+    @abc.abstractmethod
+    def load_depth(self, relative_path: str) -> np.ndarray:
+        """(H, W) float32 depth in metres; 0 where there is no reading."""
+
+    def path(self, relative_path: str) -> Path:
+        return resolve_inside(self.root, relative_path)
+
+    def read_all(self) -> list[Sequence]:
+        return [self.read_sequence(n) for n in self.sequence_names()]
+
+
+_REGISTRY: dict[str, Callable[..., DatasetReader]] = {}
+
+
+def register_reader(name: str) -> Callable:
+    def decorate(cls):
+        _REGISTRY[name] = cls
+        return cls
+
+    return decorate
+
+
+def get_reader(name: str, root: str | Path, **params) -> DatasetReader:
+    """The reader for dataset ``name`` (utkinect, watchnpatch, occlusion_mocap, demo)."""
+    import loaders.formats  # noqa: F401  (registers the readers)
+
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown dataset {name!r}; known: {sorted(_REGISTRY)}") from None
+    return factory(root, **params)
+
+
+def reader_names() -> list[str]:
+    import loaders.formats  # noqa: F401
+
+    return sorted(_REGISTRY)

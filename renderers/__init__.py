@@ -1,0 +1,1 @@
+"""renderers: see docs/architecture.md."""
