@@ -1,0 +1,384 @@
+"""FetchRobot: the one robot model that renderer, augmentation and planner share.
+
+Forward kinematics is batched numpy. Every link's transform from its parent is written as
+``M0 + Mc cos(q) + Ms sin(q)`` (revolute) or ``M0 + Mp q`` (prismatic) with the 4x4 matrices
+precomputed from the URDF origin and axis (Rodrigues: ``R(q) = I + sin q K + (1 - cos q) K^2``),
+so one kinematic pass is a handful of elementwise ops plus one stacked 4x4 matmul per link.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .description import FetchDescription
+from .transforms import make_transform, skew
+
+if TYPE_CHECKING:
+    from .collision import LinkBoxes
+    from .meshes import RenderMesh
+
+JOINT_NAMES: tuple[str, ...] = (
+    "torso_lift_joint",
+    "head_pan_joint",
+    "head_tilt_joint",
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "upperarm_roll_joint",
+    "elbow_flex_joint",
+    "forearm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+)
+ARM_JOINT_NAMES: tuple[str, ...] = JOINT_NAMES[3:]
+# The original authors bounded the continuous roll joints to +-pi/2 for their optimiser.
+CONTINUOUS_BOUND = np.pi / 2
+# Fetch's standard "tuck_arm" pose (fetch_teleop tuck_arm.py): the arm folded in front of the
+# base, clear of the head camera's view and of people around the robot.
+TUCKED_ARM = (1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0)
+# Links from the shoulder onwards: what the planner checks against obstacles.
+ARM_LINKS: tuple[str, ...] = (
+    "shoulder_pan_link",
+    "shoulder_lift_link",
+    "upperarm_roll_link",
+    "elbow_flex_link",
+    "forearm_roll_link",
+    "wrist_flex_link",
+    "wrist_roll_link",
+    "gripper_link",
+    "r_gripper_finger_link",
+    "l_gripper_finger_link",
+)
+CAMERA_LINK = "head_camera_link"
+# Camera link -> optical frame (z forward, x right, y down): rpy(-pi/2, 0, -pi/2).
+OPTICAL_FROM_LINK = make_transform(rpy=(-np.pi / 2, 0.0, -np.pi / 2))
+# Offsets of the Kinect streams along head_camera_link's +y (left), from the full Fetch
+# description (head_camera_rgb_joint / head_camera_depth_joint xyz = 0 0.02 0 / 0 0.045 0).
+CAMERA_STREAM_OFFSET_Y = {"link": 0.0, "rgb": 0.02, "depth": 0.045}
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One link of the FK pass: parent slot, the local transform's terms, its joint's q slot."""
+
+    link: int
+    parent: int
+    q_index: int  # -1 for fixed
+    m0: np.ndarray
+    m1: np.ndarray | None  # cos term (revolute) or q term (prismatic)
+    m2: np.ndarray | None  # sin term (revolute)
+
+
+class FetchRobot:
+    """The Fetch (torso, head pan/tilt, 7-DOF arm) with batched numpy kinematics.
+
+    The joint vector ``q`` has the 10 moving joints in :data:`JOINT_NAMES` order; poses are in
+    the ``base_link`` frame (planar base joints held at zero). ``default_pose`` is torso down,
+    head level and the arm in Fetch's standard tucked pose.
+    """
+
+    def __init__(
+        self,
+        description: FetchDescription | None = None,
+        cache_dir: str | os.PathLike[str] | None = None,
+    ) -> None:
+        self.description = description if description is not None else FetchDescription()
+        self.cache_dir = cache_dir
+        desc = self.description
+        self.joint_names: tuple[str, ...] = JOINT_NAMES
+        self.n_dof: int = len(JOINT_NAMES)
+        self.arm_joint_indices: np.ndarray = np.array(
+            [JOINT_NAMES.index(n) for n in ARM_JOINT_NAMES], dtype=np.intp
+        )
+        lower, upper, vel = [], [], []
+        for name in JOINT_NAMES:
+            j = desc.joints[name]
+            if j.type == "continuous":
+                lower.append(-CONTINUOUS_BOUND)
+                upper.append(CONTINUOUS_BOUND)
+            else:
+                lower.append(j.lower)
+                upper.append(j.upper)
+            vel.append(j.velocity)
+        self.lower: np.ndarray = np.array(lower, dtype=np.float64)
+        self.upper: np.ndarray = np.array(upper, dtype=np.float64)
+        self.velocity_limits: np.ndarray = np.array(vel, dtype=np.float64)
+        for arr in (self.lower, self.upper, self.velocity_limits, self.arm_joint_indices):
+            arr.flags.writeable = False
+
+        # Every link of the merged robot has geometry except head_camera_link; all are kept.
+        self.link_names: tuple[str, ...] = tuple(
+            n
+            for n, link in desc.links.items()
+            if link.visuals or link.collisions or n in (CAMERA_LINK, "gripper_link")
+        )
+        self._link_index = {n: i for i, n in enumerate(self.link_names)}
+        self.n_links: int = len(self.link_names)
+        self._steps = self._build_steps()
+        self.arm_link_names: tuple[str, ...] = tuple(n for n in self.link_names if n in ARM_LINKS)
+        self.body_link_names: tuple[str, ...] = tuple(
+            n for n in self.link_names if n not in ARM_LINKS
+        )
+
+    # ----------------------------------------------------------------------------- structure
+    def _build_steps(self) -> tuple[_Step, ...]:
+        desc = self.description
+        q_slot = {n: i for i, n in enumerate(JOINT_NAMES)}
+        steps = []
+        for name in self.link_names:
+            if name == desc.root:
+                continue
+            j = desc.parent_joint[name]
+            if j.parent not in self._link_index:
+                raise ValueError(f"link {name!r} hangs from {j.parent!r}, which has no slot")
+            origin = j.origin
+            if j.type == "fixed" or j.name not in q_slot:
+                if j.type != "fixed":
+                    raise ValueError(f"joint {j.name!r} moves but is not in JOINT_NAMES")
+                steps.append(
+                    _Step(
+                        self._link_index[name], self._link_index[j.parent], -1, origin, None, None
+                    )
+                )
+                continue
+            axis = j.axis / np.linalg.norm(j.axis)
+            if j.type == "prismatic":
+                mp = np.zeros((4, 4))
+                mp[:3, 3] = origin[:3, :3] @ axis
+                m = (origin, mp, None)
+            else:
+                K = np.zeros((4, 4))
+                K[:3, :3] = skew(axis)
+                K2 = np.zeros((4, 4))
+                K2[:3, :3] = skew(axis) @ skew(axis)
+                # origin @ (I + K^2) + origin @ (-K^2) cos(q) + origin @ K sin(q)
+                m = (origin @ (np.eye(4) + K2), origin @ (-K2), origin @ K)
+            steps.append(
+                _Step(self._link_index[name], self._link_index[j.parent], q_slot[j.name], *m)
+            )
+        return tuple(steps)
+
+    def link_index(self, name: str) -> int:
+        """Slot of a link in the ``fk`` output."""
+        return self._link_index[name]
+
+    @cached_property
+    def default_pose(self) -> np.ndarray:
+        """Torso at 0, head level (0, 0), arm tucked (:data:`TUCKED_ARM`); inside all limits."""
+        q = np.zeros(self.n_dof)
+        q[self.arm_joint_indices] = TUCKED_ARM
+        q.flags.writeable = False
+        return q
+
+    @property
+    def urdf_path(self) -> Path:
+        """Merged URDF with absolute mesh paths, written to the cache on first use."""
+        return self.description.write_urdf(self.cache_dir)
+
+    @property
+    def description_hash(self) -> str:
+        """sha256 of the canonical merged URDF text (machine independent)."""
+        return self.description.description_hash
+
+    # ---------------------------------------------------------------------------- kinematics
+    def _as_batch(self, q: np.ndarray) -> tuple[np.ndarray, bool]:
+        q = np.asarray(q, dtype=np.float64)
+        single = q.ndim == 1
+        q2 = q[None] if single else q
+        if q2.ndim != 2 or q2.shape[1] != self.n_dof:
+            raise ValueError(f"q must be ({self.n_dof},) or (B, {self.n_dof}), got {q.shape}")
+        return q2, single
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """Link poses in ``base_link``: q (B, 10) or (10,) -> (B, n_links, 4, 4) float64.
+
+        A single configuration still returns a batch of one, so callers index ``[0]``.
+        Joint values are used as given (no clamping to limits).
+        """
+        q2, _ = self._as_batch(q)
+        B = q2.shape[0]
+        out = np.empty((B, self.n_links, 4, 4))
+        out[:, 0] = np.eye(4)
+        cos = np.cos(q2)
+        sin = np.sin(q2)
+        for s in self._steps:
+            parent = out[:, s.parent]
+            if s.q_index < 0:
+                # (B*4, 4) @ (4, 4) is one BLAS call, several times faster than a stacked matmul.
+                out[:, s.link] = (parent.reshape(B * 4, 4) @ s.m0).reshape(B, 4, 4)
+                continue
+            if s.m2 is None:
+                local = s.m0 + s.m1 * q2[:, s.q_index, None, None]
+            else:
+                local = (
+                    s.m0
+                    + s.m1 * cos[:, s.q_index, None, None]
+                    + s.m2 * sin[:, s.q_index, None, None]
+                )
+            np.matmul(parent, local, out=out[:, s.link])
+        return out
+
+    def link_pose(self, q: np.ndarray, link: str) -> np.ndarray:
+        """Pose (B, 4, 4) of one link in ``base_link``."""
+        return self.fk(q)[:, self._link_index[link]]
+
+    def camera_pose(self, q: np.ndarray, stream: str = "link") -> np.ndarray:
+        """Pose (B, 4, 4) of the head camera OPTICAL frame (z forward, x right, y down).
+
+        ``stream`` picks the origin: ``"link"`` is ``head_camera_link`` itself (no offset),
+        ``"rgb"`` / ``"depth"`` shift it 0.02 m / 0.045 m along the camera link's +y (to the
+        camera's left, i.e. optical -x) as the full Fetch description's rgb/depth frames do.
+        Which origin matches a dataset's Kinect is the camera module's call.
+        """
+        if stream not in CAMERA_STREAM_OFFSET_Y:
+            raise ValueError(
+                f"stream must be one of {sorted(CAMERA_STREAM_OFFSET_Y)}, not {stream!r}"
+            )
+        T = OPTICAL_FROM_LINK.copy()
+        T[1, 3] = CAMERA_STREAM_OFFSET_Y[stream]
+        return self.link_pose(q, CAMERA_LINK) @ T
+
+    def jacobian(
+        self,
+        q: np.ndarray,
+        link: str = "gripper_link",
+        joints: str | np.ndarray = "arm",
+        point: np.ndarray | None = None,
+        poses: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Geometric Jacobian (B, 6, n) of ``link`` (rows: linear xyz, angular xyz) in base_link.
+
+        ``joints`` is ``"arm"`` (the 7 arm joints), ``"all"`` (10) or indices into the joint
+        vector; ``point`` (3,) is an offset in the link frame (default the link origin);
+        ``poses`` reuses an ``fk(q)`` result.
+        """
+        q2, _ = self._as_batch(q)
+        T = self.fk(q2) if poses is None else poses
+        if isinstance(joints, str):
+            cols = self.arm_joint_indices if joints == "arm" else np.arange(self.n_dof)
+        else:
+            cols = np.asarray(joints, dtype=np.intp)
+        target = T[:, self._link_index[link]]
+        p = target[:, :3, 3] if point is None else target[:, :3, :3] @ point + target[:, :3, 3]
+        J = np.zeros((T.shape[0], 6, len(cols)))
+        ancestors = self._ancestors[link]
+        for k, qi in enumerate(cols):
+            info = self._joint_frames[qi]
+            if info[0] not in ancestors:
+                continue
+            child, axis, prismatic = info[1], info[2], info[3]
+            a = T[:, child, :3, :3] @ axis  # the joint axis is fixed in the child frame
+            if prismatic:
+                J[:, :3, k] = a
+            else:
+                J[:, :3, k] = np.cross(a, p - T[:, child, :3, 3])
+                J[:, 3:, k] = a
+        return J
+
+    @cached_property
+    def _joint_frames(self) -> tuple[tuple[str, int, np.ndarray, bool], ...]:
+        desc = self.description
+        out = []
+        for name in JOINT_NAMES:
+            j = desc.joints[name]
+            out.append(
+                (
+                    name,
+                    self._link_index[j.child],
+                    j.axis / np.linalg.norm(j.axis),
+                    j.type == "prismatic",
+                )
+            )
+        return tuple(out)
+
+    @cached_property
+    def _ancestors(self) -> dict[str, frozenset[str]]:
+        desc = self.description
+        out = {}
+        for link in self.link_names:
+            names = []
+            cur = link
+            while cur != desc.root:
+                j = desc.parent_joint[cur]
+                names.append(j.name)
+                cur = j.parent
+            out[link] = frozenset(names)
+        return out
+
+    # ----------------------------------------------------------------------------- geometry
+    @cached_property
+    def _boxes(self) -> LinkBoxes:
+        from .collision import link_obbs
+
+        return link_obbs(self, self.cache_dir)
+
+    @property
+    def box_link_names(self) -> tuple[str, ...]:
+        """Links that carry a collision box, in box order."""
+        return self._boxes.link_names
+
+    @property
+    def box_link_indices(self) -> np.ndarray:
+        """Slot in the ``fk`` output of each box's link, shape (L,)."""
+        return self._boxes.link_indices
+
+    @property
+    def arm_box_mask(self) -> np.ndarray:
+        """True for boxes of arm links (shoulder_pan onwards, gripper and fingers), shape (L,)."""
+        return self._boxes.arm_mask
+
+    @property
+    def link_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Oriented bounding boxes of the STL collision meshes: (pose in link (L,4,4), half extents (L,3))."""
+        return self._boxes.pose_in_link, self._boxes.half_extents
+
+    def boxes_world(
+        self, q: np.ndarray | None = None, poses: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Boxes in base_link: (centers (B,L,3), rotations (B,L,3,3), half_extents (L,3)).
+
+        Pass ``q`` or a precomputed ``poses = fk(q)``.
+        """
+        if poses is None:
+            if q is None:
+                raise ValueError("boxes_world needs q or poses")
+            poses = self.fk(q)
+        b = self._boxes
+        world = poses[:, b.link_indices] @ b.pose_in_link
+        return world[..., :3, 3], world[..., :3, :3], b.half_extents
+
+    def render_meshes(self, simplified: bool = True) -> tuple[RenderMesh, ...]:
+        """Per visual link: :class:`hmpo.robot.meshes.RenderMesh` (link-frame float32 vertices,
+        int32 faces, RGB colour), low-poly by default, cached on disk. ``simplified=False``
+        gives the full-resolution meshes for a reference renderer."""
+        from .meshes import get_render_meshes
+
+        key = bool(simplified)
+        cache = self.__dict__.setdefault("_render_cache", {})
+        if key not in cache:
+            cache[key] = get_render_meshes(self, simplified=key, cache_dir=self.cache_dir).meshes
+        return cache[key]
+
+    # ------------------------------------------------------------------------------ pybullet
+    def pybullet_joint_indices(self, body_id: int, client: int = 0) -> np.ndarray:
+        """pybullet joint index of each entry of the joint vector, shape (10,)."""
+        from .bullet import joint_indices
+
+        return joint_indices(self, body_id, client)
+
+    def pybullet_link_indices(self, body_id: int, client: int = 0) -> np.ndarray:
+        """pybullet link index (-1 = base) of each entry of ``link_names``."""
+        from .bullet import link_indices
+
+        return link_indices(self, body_id, client)
+
+
+@lru_cache(maxsize=1)
+def load_fetch() -> FetchRobot:
+    """The process-wide FetchRobot (built once; later calls return the same object)."""
+    return FetchRobot()
