@@ -1,0 +1,172 @@
+"""``hmpo inspect``: index a dataset and report what its files hold and what was wrong with them.
+
+Works on a skeleton-and-labels-only copy: absent images are counted, not fatal.
+A reader error on one sequence is reported in its row; the exit code is 1 when
+any sequence (or the dataset itself) could not be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+from loaders.base import get_reader, reader_names
+from loaders.sequence import Sequence
+
+_EXAMPLES = 5
+
+
+def summarise_sequence(seq: Sequence) -> dict:
+    """The inspection entry of one read sequence."""
+    return {
+        "name": seq.name,
+        "error": None,
+        "frames": seq.n_frames,
+        "duration_s": round(seq.duration_s, 3),
+        "labels": dict(sorted(seq.label_segments().items())),
+        "labelled_frames": sum(label is not None for label in seq.labels),
+        "duplicates_dropped": seq.duplicates_dropped,
+        "quarantined": dict(sorted(seq.quarantine_reasons().items())),
+        "quarantine_examples": [
+            {
+                "file": q.file,
+                "line": q.line,
+                "frame": q.frame,
+                "reason": q.reason,
+                "detail": q.detail,
+            }
+            for q in seq.quarantine[:_EXAMPLES]
+        ],
+        "missing_images": seq.missing_images,
+        "notes": dict(sorted(seq.notes.items())),
+    }
+
+
+def _totals(entries: list[dict]) -> dict:
+    ok = [e for e in entries if e["error"] is None]
+    sums = {key: Counter() for key in ("labels", "quarantined", "notes")}
+    for entry in ok:
+        for key, counter in sums.items():
+            counter.update(entry[key])
+    return {
+        "sequences": len(entries),
+        "failed": len(entries) - len(ok),
+        "frames": sum(e["frames"] for e in ok),
+        "duration_s": round(sum(e["duration_s"] for e in ok), 3),
+        "labelled_frames": sum(e["labelled_frames"] for e in ok),
+        "duplicates_dropped": sum(e["duplicates_dropped"] for e in ok),
+        "missing_images": sum(e["missing_images"] for e in ok),
+        **{key: dict(sorted(counter.items())) for key, counter in sums.items()},
+    }
+
+
+def inspect_dataset(name: str, root: str | Path, **params) -> dict:
+    """Read every sequence of dataset ``name`` at ``root``; per-sequence entries and totals.
+
+    Never raises for a bad file: a sequence that fails has ``error`` set, and a
+    dataset that cannot be opened has the report's ``error`` set.
+    """
+    report: dict = {
+        "dataset": name,
+        "root": str(root),
+        "params": params,
+        "error": None,
+        "sequences": [],
+    }
+    try:
+        reader = get_reader(name, root, **params)
+        names = reader.sequence_names()
+    except Exception as e:  # report, do not crash: the caller gets a non-zero exit code
+        report["error"] = f"{type(e).__name__}: {e}"
+        names = []
+    for seq_name in names:
+        try:
+            entry = summarise_sequence(reader.read_sequence(seq_name))
+        except Exception as e:
+            entry = {"name": seq_name, "error": f"{type(e).__name__}: {e}"}
+        report["sequences"].append(entry)
+    report["totals"] = _totals(report["sequences"])
+    return report
+
+
+def _counts(counts: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in counts.items()) or "-"
+
+
+def format_inspection(report: dict) -> str:
+    """A readable table of an :func:`inspect_dataset` report."""
+    totals = report["totals"]
+    lines = [
+        f"dataset {report['dataset']} at {report['root']}: {totals['sequences']} sequences, "
+        f"{totals['failed']} failed"
+    ]
+    if report["error"]:
+        lines.append(f"ERROR: {report['error']}")
+    width = max([len("sequence"), len("TOTAL")] + [len(e["name"]) for e in report["sequences"]])
+    header = (
+        f"{'sequence':<{width}}  {'frames':>7}  {'dur_s':>8}  {'segs':>5}  {'dups':>5}  "
+        f"{'quar':>5}  {'no_img':>6}  notes"
+    )
+    lines += [header, "-" * len(header)]
+
+    def row(name: str, e: dict) -> str:
+        return (
+            f"{name:<{width}}  {e['frames']:>7}  {e['duration_s']:>8.2f}  "
+            f"{sum(e['labels'].values()):>5}  {e['duplicates_dropped']:>5}  "
+            f"{sum(e['quarantined'].values()):>5}  {e['missing_images']:>6}  "
+            f"{_counts(e['notes'])}"
+        )
+
+    for entry in report["sequences"]:
+        if entry["error"]:
+            lines.append(f"{entry['name']:<{width}}  FAILED: {entry['error']}")
+        else:
+            lines.append(row(entry["name"], entry))
+    lines += ["-" * len(header), row("TOTAL", totals), ""]
+    lines.append(f"label segments: {_counts(totals['labels'])}")
+    lines.append(f"quarantined frames by reason: {_counts(totals['quarantined'])}")
+    examples = [q for e in report["sequences"] if not e["error"] for q in e["quarantine_examples"]]
+    for q in examples[:_EXAMPLES]:
+        where = f"{q['file']}:{q['line']}" if q["line"] is not None else q["file"]
+        lines.append(f"  {where} frame {q['frame']}: {q['reason']} ({q['detail']})")
+    return "\n".join(lines)
+
+
+def _param(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``hmpo inspect --dataset NAME --root DIR [--json] [--param KEY=VALUE ...]``."""
+    parser = argparse.ArgumentParser(prog="hmpo inspect", description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", required=True, choices=reader_names())
+    parser.add_argument("--root", required=True, type=Path, help="dataset root directory")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument(
+        "--param",
+        action="append",
+        type=_param,
+        default=[],
+        metavar="KEY=VALUE",
+        help="reader parameter, e.g. fps=6 or x_right=false (JSON values)",
+    )
+    args = parser.parse_args(argv)
+    report = inspect_dataset(args.dataset, args.root, **dict(args.param))
+    if args.json:
+        print(json.dumps(report, indent=2, default=str))
+    else:
+        print(format_inspection(report))
+    return 1 if report["error"] or report["totals"]["failed"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
