@@ -22,6 +22,7 @@ GROUPS: dict[str, list[str]] = {
         "bench.bench_foundation_index",
         "bench.bench_foundation_demo",
     ],
+    "render": ["bench.bench_render"],
 }
 
 OUT_DIR = Path("runs/bench")
