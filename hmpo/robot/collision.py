@@ -19,7 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .cache import atomic_write_bytes, cache_root, sha256_bytes, sha256_file
+from hmpo.atomic import atomic_write_bytes
+
+from .cache import cache_root, sha256_bytes, sha256_file
 
 if TYPE_CHECKING:
     from .kinematics import FetchRobot

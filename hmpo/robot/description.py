@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .cache import atomic_write_bytes, cache_root, sha256_bytes
+from hmpo.atomic import atomic_write_bytes
+
+from .cache import cache_root, sha256_bytes
 from .transforms import make_transform
 
 ARM_URDF = "fetch_description/robots/fetch.urdf"

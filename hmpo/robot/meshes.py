@@ -28,7 +28,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .cache import atomic_write_bytes, cache_root, sha256_bytes, sha256_file
+from hmpo.atomic import atomic_write_bytes
+
+from .cache import cache_root, sha256_bytes, sha256_file
 from .simplify import cluster_simplify, simplify_to_budget
 
 if TYPE_CHECKING:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ import cv2
 import numpy as np
 import scipy.io
 
+from hmpo.atomic import atomic_write_bytes as shared_atomic_write_bytes
 from hmpo.camera import PinholeCamera
 from loaders.sequence import DatasetFormatError
 
@@ -106,16 +106,8 @@ def read_text(path: Path, shown: str | Path | None = None) -> str:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file, so a reader never sees half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # Dataset builds are moved into place as a whole; per-file fsync would only slow them.
+    shared_atomic_write_bytes(path, data, durable=False)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

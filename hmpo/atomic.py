@@ -1,0 +1,75 @@
+"""Atomic file writes: a temporary file beside the target, then ``os.replace``.
+
+A reader, or a job resumed after SIGKILL, sees either the old file or the whole new
+one, never a partial write. Temporary names are ``.<name>.<random>.tmp`` so a sweep
+can recognise what a killed writer left behind. Every module that writes outputs
+(dataset writers, the robot cache, manifests) goes through here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+TMP_SUFFIX = ".tmp"
+
+
+def _umask() -> int:
+    # os.umask can only be read by setting it; restore at once.
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically, creating parent folders.
+
+    ``durable`` fsyncs before the rename (survives power loss, not only process death).
+    The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            if durable:
+                handle.flush()
+                os.fsync(handle.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = True) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"), durable)
+
+
+def json_bytes(value) -> bytes:
+    """Canonical JSON (sorted keys, 2-space indent, trailing newline): same value, same bytes."""
+    return (json.dumps(value, indent=2, sort_keys=True, allow_nan=False) + "\n").encode()
+
+
+def atomic_write_json(path: str | os.PathLike, value, durable: bool = True) -> Path:
+    return atomic_write_bytes(path, json_bytes(value), durable)
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> int:
+    """Delete ``.*.tmp`` files a killed writer left in ``folder``; returns how many.
+
+    Only safe while no other writer uses the folder.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for entry in folder.iterdir():
+        if entry.name.startswith(".") and entry.name.endswith(TMP_SUFFIX) and entry.is_file():
+            entry.unlink(missing_ok=True)
+            removed += 1
+    return removed

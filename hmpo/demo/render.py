@@ -1,0 +1,363 @@
+"""Render the person in the room as a Kinect v2 would see it: colour and metric depth.
+
+pybullet's CPU TinyRenderer draws the frames through an OpenGL projection built
+from the pinhole intrinsics (:func:`projection_matrix`), so that a point lands
+on the pixel :meth:`hmpo.camera.PinholeCamera.project` gives; depth is the
+z-buffer linearised to metres along the optical axis (:func:`linearise_depth`).
+The colour and depth images come from their own cameras: the depth camera sits
+at ``KINECT_V2_DEPTH_TO_COLOUR`` in the colour frame, like the Kinect's two
+sensors, with zero where the Kinect would have no reading.
+
+The person is a set of capsules, spheres and boxes rigidly attached to the
+DeepMimic humanoid's links (a shirt-coloured torso, a head with hair, limbs,
+shoes), not a stick figure. The room never moves, so by default it is
+rendered once per camera and every frame renders only the person and
+composites the two by depth: the same picture as rendering both together
+(TinyRenderer has no shadows or anti-aliasing that would couple them) in a
+quarter of the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+
+from hmpo.camera import (
+    KINECT_V2_DEPTH_TO_COLOUR,
+    WATCHNPATCH_COLOUR,
+    WATCHNPATCH_DEPTH,
+    PinholeCamera,
+)
+from hmpo.demo import quat, scene
+from hmpo.demo.mocap import LINK
+
+NEAR, FAR = 0.1, 12.0  # m, clip planes; FAR beyond the room so the z-buffer never clips it
+DEPTH_RANGE = (0.5, 8.0)  # m, Kinect v2 readings outside it are 0
+LIGHT = {
+    "lightDirection": [-0.6, 0.35, 1.0],  # from above, behind the camera, a little to its left
+    "lightColor": [1.0, 1.0, 1.0],
+    "lightAmbientCoeff": 0.55,
+    "lightDiffuseCoeff": 0.5,
+    "lightSpecularCoeff": 0.05,
+    "shadow": 0,
+}
+_OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL cameras look down -z with y up
+
+
+def projection_matrix(camera: PinholeCamera, near: float = NEAR, far: float = FAR) -> list[float]:
+    """OpenGL projection (column-major, as pybullet takes it) for a pinhole camera.
+
+    Derived so that a point in the optical frame (x right, y down, z forward)
+    lands on the pixel ``camera.project`` gives (pixel centres at integers).
+    With x_gl = x, y_gl = -y, z_gl = -z the clip w is z, and TinyRenderer maps
+    NDC to pixels as u = (x_ndc + 1) W / 2 and v = (1 - y_ndc) H / 2 - 1 (no
+    half-pixel shift, rows flipped; measured, and pinned by
+    tests/test_demo_render.py). Solving u = fx x / z + cx and
+    v = fy y / z + cy for the matrix gives P00 = 2 fx / W,
+    P02 = 1 - 2 cx / W, P11 = 2 fy / H, P12 = 2 (cy + 1) / H - 1, and the
+    usual depth rows for ``near`` and ``far``.
+    """
+    w, h = camera.width, camera.height
+    m = np.zeros((4, 4))
+    m[0, 0] = 2.0 * camera.fx / w
+    m[0, 2] = 1.0 - 2.0 * camera.cx / w
+    m[1, 1] = 2.0 * camera.fy / h
+    m[1, 2] = 2.0 * (camera.cy + 1.0) / h - 1.0
+    m[2, 2] = -(far + near) / (far - near)
+    m[2, 3] = -2.0 * far * near / (far - near)
+    m[3, 2] = -1.0
+    return m.T.reshape(-1).tolist()
+
+
+def view_matrix(world_from_optical: np.ndarray) -> list[float]:
+    """OpenGL view matrix (column-major) of a camera whose optical frame has this world pose."""
+    optical_from_world = np.linalg.inv(np.asarray(world_from_optical, dtype=np.float64))
+    return (_OPTICAL_TO_GL @ optical_from_world).T.reshape(-1).tolist()
+
+
+def linearise_depth(zbuffer: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
+    """Metres along the optical axis from an OpenGL [0, 1] depth buffer."""
+    d = np.asarray(zbuffer, dtype=np.float64)
+    return far * near / (far - (far - near) * d)
+
+
+def to_kinect_depth(metres: np.ndarray, valid: tuple[float, float] = DEPTH_RANGE) -> np.ndarray:
+    """float32 depth with 0 where there is nothing or the Kinect could not measure."""
+    out = np.asarray(metres, dtype=np.float32).copy()
+    out[~((out >= valid[0]) & (out <= valid[1]))] = 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """Colours (RGB in [0, 1]) of one person's clothes, skin and hair."""
+
+    shirt: tuple[float, float, float] = (0.2, 0.35, 0.7)
+    trousers: tuple[float, float, float] = (0.2, 0.2, 0.25)
+    skin: tuple[float, float, float] = (0.85, 0.66, 0.52)
+    hair: tuple[float, float, float] = (0.2, 0.13, 0.08)
+    shoes: tuple[float, float, float] = (0.1, 0.1, 0.1)
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> Appearance:
+        def pick(options: tuple) -> tuple[float, float, float]:
+            return options[int(rng.integers(len(options)))]
+
+        return cls(
+            shirt=pick(
+                (
+                    (0.2, 0.35, 0.7),
+                    (0.75, 0.2, 0.2),
+                    (0.2, 0.55, 0.3),
+                    (0.9, 0.75, 0.2),
+                    (0.55, 0.3, 0.6),
+                    (0.9, 0.9, 0.88),
+                    (0.15, 0.6, 0.65),
+                    (0.95, 0.5, 0.2),
+                )
+            ),
+            trousers=pick(
+                (
+                    (0.2, 0.2, 0.25),
+                    (0.15, 0.25, 0.45),
+                    (0.45, 0.38, 0.28),
+                    (0.35, 0.35, 0.35),
+                    (0.1, 0.1, 0.1),
+                )
+            ),
+            skin=pick(
+                ((0.92, 0.76, 0.64), (0.85, 0.66, 0.52), (0.63, 0.45, 0.33), (0.42, 0.29, 0.2))
+            ),
+            hair=pick(((0.1, 0.08, 0.06), (0.35, 0.22, 0.12), (0.75, 0.6, 0.35), (0.5, 0.5, 0.5))),
+            shoes=pick(((0.1, 0.1, 0.1), (0.9, 0.9, 0.9), (0.4, 0.25, 0.15))),
+        )
+
+
+@dataclass(frozen=True)
+class Part:
+    """One solid of the person, fixed to a humanoid link.
+
+    ``size`` is (radius, length) for capsules (length between the end caps'
+    centres), (radius,) for spheres and half extents for boxes. Capsules run
+    along the link's ``axis`` ("y": along the limb, "z": across the body).
+    """
+
+    link: str
+    kind: str  # capsule, sphere, box
+    size: tuple[float, ...]
+    centre: tuple[float, float, float]
+    colour: str  # an Appearance field
+    axis: str = "y"
+
+
+def _limbs(side: str) -> list[Part]:
+    return [
+        Part(f"{side}_shoulder", "capsule", (0.047, 0.275), (0.0, -0.1375, 0.0), "shirt"),
+        Part(f"{side}_elbow", "capsule", (0.038, 0.22), (0.0, -0.11, 0.0), "skin"),
+        Part(f"{side}_wrist", "capsule", (0.032, 0.07), (0.0, -0.035, 0.0), "skin"),
+        Part(f"{side}_hip", "capsule", (0.075, 0.42), (0.0, -0.21, 0.0), "trousers"),
+        Part(f"{side}_knee", "capsule", (0.055, 0.41), (0.0, -0.205, 0.0), "trousers"),
+        Part(f"{side}_ankle", "box", (0.1, 0.0275, 0.048), (0.045, -0.0225, 0.0), "shoes"),
+    ]
+
+
+# Sized on the humanoid (0.25-scaled DeepMimic URDF): pelvis at the hip line,
+# chest joint 0.24 m up, neck joint level with the shoulders.
+PERSON: tuple[Part, ...] = (
+    Part("root", "capsule", (0.105, 0.14), (0.0, 0.0, 0.0), "trousers", axis="z"),
+    Part("root", "capsule", (0.1, 0.1), (0.0, 0.14, 0.0), "shirt", axis="z"),
+    Part("chest", "capsule", (0.11, 0.14), (0.0, 0.06, 0.0), "shirt", axis="z"),
+    Part("chest", "capsule", (0.085, 0.23), (-0.01, 0.17, 0.0), "shirt", axis="z"),
+    Part("neck", "capsule", (0.045, 0.05), (0.0, 0.045, 0.0), "skin"),
+    Part("neck", "capsule", (0.095, 0.04), (0.01, 0.175, 0.0), "skin"),
+    Part("neck", "sphere", (0.094,), (-0.018, 0.2, 0.0), "hair"),
+    *_limbs("left"),
+    *_limbs("right"),
+)
+
+# Capsules and cylinders run along local z in pybullet: turn them onto y or keep them.
+_AXIS_QUAT = {
+    "y": quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), -np.pi / 2),
+    "z": np.array([0.0, 0.0, 0.0, 1.0]),
+}
+
+
+def _visual_shape(client: int, kind: str, size: tuple[float, ...], rgb: tuple) -> int:
+    rgba = [*rgb, 1.0]
+    if kind == "capsule":
+        return pybullet.createVisualShape(
+            pybullet.GEOM_CAPSULE,
+            radius=size[0],
+            length=size[1],
+            rgbaColor=rgba,
+            physicsClientId=client,
+        )
+    if kind == "sphere":
+        return pybullet.createVisualShape(
+            pybullet.GEOM_SPHERE, radius=size[0], rgbaColor=rgba, physicsClientId=client
+        )
+    if kind == "box":
+        return pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=list(size), rgbaColor=rgba, physicsClientId=client
+        )
+    raise ValueError(f"unknown shape {kind!r}")
+
+
+def add_room(client: int, boxes: list[scene.Box]) -> list[int]:
+    """Create the room's boxes as static visual-only bodies."""
+    ids = []
+    for box in boxes:
+        shape = _visual_shape(client, "box", box.half_extents, box.rgb)
+        orientation = quat.from_axis_angle(np.array([0.0, 0.0, 1.0]), box.yaw).tolist()
+        ids.append(
+            pybullet.createMultiBody(
+                baseMass=0,
+                baseVisualShapeIndex=shape,
+                basePosition=list(box.centre),
+                baseOrientation=orientation,
+                physicsClientId=client,
+            )
+        )
+    return ids
+
+
+class PersonModel:
+    """The person's solids in one pybullet client, posed from humanoid link frames."""
+
+    def __init__(self, client: int, appearance: Appearance | None = None) -> None:
+        self.client = client
+        self.appearance = appearance or Appearance()
+        self._links = np.array([LINK[p.link] for p in PERSON])
+        self._centres = np.array([p.centre for p in PERSON])
+        self._axes = np.stack([_AXIS_QUAT[p.axis] for p in PERSON])
+        self.bodies = []
+        for part in PERSON:
+            shape = _visual_shape(
+                client, part.kind, part.size, getattr(self.appearance, part.colour)
+            )
+            self.bodies.append(
+                pybullet.createMultiBody(
+                    baseMass=0,
+                    baseVisualShapeIndex=shape,
+                    basePosition=[0.0, 0.0, -10.0],
+                    physicsClientId=client,
+                )
+            )
+
+    def set_appearance(self, appearance: Appearance) -> None:
+        self.appearance = appearance
+        for body, part in zip(self.bodies, PERSON, strict=True):
+            rgba = [*getattr(appearance, part.colour), 1.0]
+            pybullet.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=self.client)
+
+    def set_pose(self, link_pos: np.ndarray, link_quat: np.ndarray) -> None:
+        """Place every solid from (15, 3) link positions and (15, 4) orientations."""
+        q = np.asarray(link_quat, dtype=np.float64)[self._links]
+        positions = np.asarray(link_pos, dtype=np.float64)[self._links] + quat.rotate(
+            q, self._centres
+        )
+        orientations = quat.multiply(q, self._axes)
+        for body, p, o in zip(self.bodies, positions.tolist(), orientations.tolist(), strict=True):
+            pybullet.resetBasePositionAndOrientation(body, p, o, physicsClientId=self.client)
+
+
+def kinect_cameras(scale: float) -> tuple[PinholeCamera, PinholeCamera]:
+    """The colour and depth cameras of the Kinect v2 streams shrunk by ``scale``."""
+    return WATCHNPATCH_COLOUR.scaled(scale), WATCHNPATCH_DEPTH.scaled(scale)
+
+
+@dataclass
+class _View:
+    camera: PinholeCamera
+    view: list[float]
+    projection: list[float]
+    background_rgb: np.ndarray | None = None
+    background_z: np.ndarray | None = None
+
+
+class SceneRenderer:
+    """Renders colour and depth frames of the person in the demo room.
+
+    Owns its pybullet DIRECT clients. ``scale`` shrinks both Kinect v2 streams
+    (1920x1080 colour, 512x424 depth) with :meth:`PinholeCamera.scaled`.
+    """
+
+    def __init__(
+        self,
+        scale: float = 0.25,
+        appearance: Appearance | None = None,
+        boxes: list[scene.Box] | None = None,
+        depth_to_colour: np.ndarray = KINECT_V2_DEPTH_TO_COLOUR,
+        composite: bool = True,
+    ) -> None:
+        self.colour_camera, self.depth_camera = kinect_cameras(scale)
+        self.composite = composite
+        boxes = scene.room() if boxes is None else boxes
+        self._colour = _View(
+            self.colour_camera,
+            view_matrix(scene.world_from_colour()),
+            projection_matrix(self.colour_camera),
+        )
+        self._depth = _View(
+            self.depth_camera,
+            view_matrix(scene.world_from_depth(depth_to_colour)),
+            projection_matrix(self.depth_camera),
+        )
+        self.client = pybullet.connect(pybullet.DIRECT)
+        if composite:
+            room_client = pybullet.connect(pybullet.DIRECT)
+            try:
+                add_room(room_client, boxes)
+                for v in (self._colour, self._depth):
+                    v.background_rgb, v.background_z = self._draw(room_client, v)
+            finally:
+                pybullet.disconnect(room_client)
+        else:
+            add_room(self.client, boxes)
+        self.person = PersonModel(self.client, appearance)
+
+    def _draw(self, client: int, v: _View) -> tuple[np.ndarray, np.ndarray]:
+        _, _, rgba, z, _ = pybullet.getCameraImage(
+            v.camera.width,
+            v.camera.height,
+            v.view,
+            v.projection,
+            renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=client,
+            **LIGHT,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(v.camera.height, v.camera.width, 4)
+        z = np.asarray(z, dtype=np.float32).reshape(v.camera.height, v.camera.width)
+        return rgba[..., :3], z
+
+    def _frame(self, v: _View) -> tuple[np.ndarray, np.ndarray]:
+        rgb, z = self._draw(self.client, v)
+        if self.composite:
+            front = z < v.background_z
+            rgb = np.where(front[..., None], rgb, v.background_rgb)
+            z = np.where(front, z, v.background_z)
+        return rgb, z
+
+    def render(self, link_pos: np.ndarray, link_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 3) uint8 RGB from the colour camera and (h, w) float32 metres from the depth one."""
+        self.person.set_pose(link_pos, link_quat)
+        rgb, _ = self._frame(self._colour)
+        _, z = self._frame(self._depth)
+        background = z >= 1.0
+        depth = to_kinect_depth(linearise_depth(z))
+        depth[background] = 0.0
+        return np.ascontiguousarray(rgb), depth
+
+    def close(self) -> None:
+        if self.client >= 0:
+            pybullet.disconnect(self.client)
+            self.client = -1
+
+    def __enter__(self) -> SceneRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,33 @@
+"""Silence C-level prints: pybullet's banner on import and its URDF warnings."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
+
+
+@contextlib.contextmanager
+def quiet_stdio() -> Iterator[None]:
+    """Send file descriptors 1 and 2 to /dev/null for the duration of the block."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
+def import_pybullet_quietly() -> None:
+    """Import pybullet without its "pybullet build time" banner (a no-op once imported)."""
+    if "pybullet" not in sys.modules:
+        with quiet_stdio():
+            import pybullet  # noqa: F401

@@ -1,0 +1,152 @@
+"""The demo dataset end to end: built on disk, read back through the real reader, reproducible."""
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+from hmpo.demo import build
+from hmpo.demo.choreography import CLIPS
+from loaders import TRACKED, get_reader
+
+TINY = {"n_sequences": 2, "seconds": 4.0, "fps": 5.0, "scale": 0.1, "seed": 3}
+
+
+def tree(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("demo") / "data"
+    return build.build_demo_dataset(root, workers=2, progress=False, **TINY)
+
+
+def test_reads_back_through_the_demo_reader(built):
+    reader = get_reader("demo", built)
+    assert reader.sequence_names() == ["office/data_00-00-01", "office/data_00-00-02"]
+    assert reader.colour_camera == WATCHNPATCH_COLOUR.scaled(0.1)
+    assert reader.depth_camera == WATCHNPATCH_DEPTH.scaled(0.1)
+    for i, name in enumerate(reader.sequence_names()):
+        seq = reader.read_sequence(name)
+        assert seq.n_frames == 20 and seq.quarantine == []
+        assert np.allclose(np.diff(seq.timestamps), 0.2)
+        assert np.all(seq.tracking == TRACKED)
+        # Exactly the skeletons and labels the generator makes (without rendering).
+        expected = build.generate_sequence(i, 20, 5.0, 0.1, 3)
+        assert np.allclose(seq.skeleton, expected.skeleton, atol=1e-9)
+        assert seq.labels == expected.labels
+        assert seq.missing_images == 0
+
+
+def test_labels_are_clip_names(built):
+    reader = get_reader("demo", built)
+    assert reader.class_names("office") == list(CLIPS)
+    assert reader.test_names("office") == ["data_00-00-02"]
+    labels = [lab for name in reader.sequence_names() for lab in reader.read_sequence(name).labels]
+    assert set(labels) <= set(CLIPS) and "walk" in labels and len(set(labels)) >= 2
+
+
+def test_person_is_in_front_of_the_camera_and_in_the_images(built):
+    reader = get_reader("demo", built)
+    for name in reader.sequence_names():
+        seq = reader.read_sequence(name)
+        pixels, z = reader.colour_camera.project(seq.skeleton)
+        assert reader.colour_camera.contains(pixels).all()
+        depth_px, _ = reader.depth_camera.project(seq.skeleton - reader.depth_to_colour)
+        assert reader.depth_camera.contains(depth_px).all()
+        assert 1.5 <= z.min() and z.max() <= 4.0
+        upright = [i for i, lab in enumerate(seq.labels) if lab != "getup_faceup"]
+        head_y, foot_y = seq.skeleton[upright, 3, 1], seq.skeleton[upright, 15, 1]
+        assert np.all(head_y < foot_y)  # y points down in the optical frame
+
+
+def test_images_show_the_person_where_the_skeleton_is(built):
+    reader = get_reader("demo", built)
+    seq = reader.read_sequence("office/data_00-00-01")
+    for t in (0, 10, 19):
+        colour = reader.load_colour(seq.colour_paths[t])
+        depth = reader.load_depth(seq.depth_paths[t])
+        assert colour.shape == (108, 192, 3) and colour.dtype == np.uint8
+        assert depth.shape == (42, 51) and depth.dtype == np.float32
+        assert np.all((depth == 0) | ((depth >= 0.5) & (depth <= 8.0)))
+        # Depth at the SpineMid pixel is the person's torso, just in front of the joint.
+        joint = seq.skeleton[t, 1]
+        (u, v), _ = reader.depth_camera.project(joint - reader.depth_to_colour)
+        d = depth[int(round(v)), int(round(u))]
+        assert joint[2] - 0.3 < d < joint[2] + 0.05, (t, d, joint[2])
+
+
+@pytest.mark.parametrize("workers", [2, 1])
+def test_builds_are_byte_identical_whatever_the_workers(built, tmp_path, workers):
+    again = build.build_demo_dataset(tmp_path / "again", workers=workers, progress=False, **TINY)
+    first, second = tree(built), tree(again)
+    assert sorted(first) == sorted(second)
+    assert [k for k in first if first[k] != second[k]] == []
+    # per sequence 20 + 20 images, body.mat, gnd.mat; classnames, split, cameras, marker
+    assert len(first) == 2 * (20 + 20 + 2) + 4
+
+
+def test_rerun_skips_and_changed_parameters_rebuild(tmp_path):
+    root = tmp_path / "demo"
+    small = {**TINY, "n_sequences": 1, "seconds": 1.0}
+    build.build_demo_dataset(root, workers=1, progress=False, **small)
+    stamps = {p: p.stat().st_mtime_ns for p in root.rglob("*")}
+    start = time.perf_counter()
+    build.build_demo_dataset(root, workers=1, progress=False, **small)
+    assert time.perf_counter() - start < 2.0
+    assert {p: p.stat().st_mtime_ns for p in root.rglob("*")} == stamps
+    marker = json.loads((root / build.MARKER).read_text())
+    assert marker == build.build_parameters(1, 1.0, 5.0, 0.1, 3)
+    # Another seed replaces the build in place, leaving no temporary folders behind.
+    build.build_demo_dataset(root, workers=1, progress=False, **{**small, "seed": 4})
+    assert json.loads((root / build.MARKER).read_text())["seed"] == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]
+
+
+def test_refuses_to_replace_a_folder_that_is_not_a_demo_build(tmp_path):
+    root = tmp_path / "precious"
+    root.mkdir()
+    (root / "thesis.tex").write_text("do not delete")
+    with pytest.raises(FileExistsError):
+        build.build_demo_dataset(root, workers=1, progress=False, **TINY)
+    assert (root / "thesis.tex").read_text() == "do not delete"
+    with pytest.raises(FileExistsError):
+        build.build_demo_dataset(root / "thesis.tex", workers=1, progress=False, **TINY)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["precious"]
+    assert sorted(p.name for p in root.iterdir()) == ["thesis.tex"]
+
+
+def test_command_line_builds_then_reports_up_to_date(tmp_path, capsys):
+    argv = [
+        "--root",
+        str(tmp_path / "cli"),
+        "--sequences",
+        "1",
+        "--seconds",
+        "1",
+        "--scale",
+        "0.1",
+        "--workers",
+        "1",
+        "--quiet",
+    ]
+    assert build.main(argv) == 0
+    assert "1 sequences, 5 frames" in capsys.readouterr().out
+    assert build.main(argv) == 0
+    assert "up to date" in capsys.readouterr().out
+    assert build.main([*argv[:2], "--sequences", "0"]) == 1
+
+
+def test_sequence_names_follow_watchnpatch():
+    assert build.sequence_name(0) == "data_00-00-01"
+    assert build.sequence_name(3660) == "data_01-01-01"
+    assert build.split_test_names(10) == ["data_00-00-09", "data_00-00-10"]
+    assert build.split_test_names(1) == []
+    assert os.path.basename(str(build.DEFAULT_ROOT)) == "demo"

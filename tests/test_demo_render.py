@@ -1,0 +1,190 @@
+"""The demo renderer: projection agrees with PinholeCamera, depth is metric, the person is a body."""
+
+import numpy as np
+import pybullet
+import pytest
+
+from hmpo.camera import KINECT_V2_DEPTH_TO_COLOUR, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+from hmpo.demo import mocap, render, retarget, scene
+from hmpo.demo.choreography import place
+
+# Optical-frame points spread over the image, 1.8-3.5 m away.
+POINTS = np.array(
+    [[0.3, -0.2, 2.5], [-0.9, 0.4, 3.0], [0.0, 0.0, 2.0], [0.8, 0.35, 1.8], [-1.2, -0.6, 3.5]]
+)
+RADIUS = 0.06
+
+
+def render_spheres(camera, world_from_optical, points_optical, radius=RADIUS):
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        ids = []
+        for p in points_optical:
+            w = world_from_optical[:3, :3] @ p + world_from_optical[:3, 3]
+            shape = pybullet.createVisualShape(
+                pybullet.GEOM_SPHERE, radius=radius, physicsClientId=client
+            )
+            ids.append(pybullet.createMultiBody(0, -1, shape, w.tolist(), physicsClientId=client))
+        _, _, _, z, seg = pybullet.getCameraImage(
+            camera.width,
+            camera.height,
+            render.view_matrix(world_from_optical),
+            render.projection_matrix(camera),
+            renderer=pybullet.ER_TINY_RENDERER,
+            physicsClientId=client,
+        )
+    finally:
+        pybullet.disconnect(client)
+    shape = (camera.height, camera.width)
+    return ids, np.reshape(seg, shape), render.linearise_depth(np.reshape(z, shape))
+
+
+def silhouette_centre(c, r):
+    """A point on the ray through the centre of a sphere's image (an ellipse)."""
+    # The outline is the conic (c . p)^2 = |p|^2 (|c|^2 - r^2) on the plane z = 1.
+    k = c @ c - r * r
+    A = np.array([[c[0] ** 2 - k, c[0] * c[1]], [c[0] * c[1], c[1] ** 2 - k]])
+    xy = np.linalg.solve(A, -c[2] * c[:2])
+    return np.array([xy[0], xy[1], 1.0])
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        WATCHNPATCH_COLOUR.scaled(0.25),
+        WATCHNPATCH_COLOUR.scaled(0.5),
+        WATCHNPATCH_DEPTH.scaled(0.25),
+        WATCHNPATCH_DEPTH,
+    ],
+    ids=["colour/4", "colour/2", "depth/4", "depth"],
+)
+def test_rendered_sphere_lands_where_pinhole_camera_projects(camera):
+    pose = scene.world_from_colour()
+    # Big enough to cover a dozen pixels even in the smallest image.
+    radius = RADIUS * max(1.0, 250.0 / camera.fx)
+    ids, seg, depth = render_spheres(camera, pose, POINTS, radius)
+    pixels, z = camera.project(POINTS)
+    for body, point, (u, v), zc in zip(ids, POINTS, pixels, z, strict=True):
+        rows, cols = np.nonzero(seg == body)
+        assert len(rows) >= 12
+        # A sphere's outline is an ellipse centred a little outside the projected centre:
+        # project that ellipse centre with the pinhole model and compare the centroid.
+        (ue, ve), _ = camera.project(silhouette_centre(point, radius))
+        assert abs(cols.mean() - ue) < 0.3 and abs(rows.mean() - ve) < 0.3, (
+            ue,
+            ve,
+            cols.mean(),
+            rows.mean(),
+        )
+        assert abs(ue - u) < 0.5 and abs(ve - v) < 0.5
+        # Depth is z along the optical axis: where this pixel's ray meets the sphere.
+        ui, vi = int(round(u)), int(round(v))
+        ray = np.array([(ui - camera.cx) / camera.fx, (vi - camera.cy) / camera.fy, 1.0])
+        b, c2 = ray @ point, ray @ ray
+        t = (b - np.sqrt(b * b - c2 * (point @ point - radius**2))) / c2  # z of the nearer hit
+        assert abs(depth[vi, ui] - t) < max(0.006, 0.08 * radius)  # a coarsely tessellated sphere
+        assert zc - radius - 0.01 < depth[vi, ui] < zc
+
+
+def test_linearised_depth_of_a_wall_is_its_distance():
+    camera = WATCHNPATCH_DEPTH.scaled(0.25)
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        pose = scene.world_from_colour()
+        for distance in (1.0, 2.7, 6.5):
+            centre = pose[:3, :3] @ np.array([0.0, 0.0, distance + 0.01]) + pose[:3, 3]
+            wall = render.add_room(
+                client, [scene.Box("wall", tuple(centre), (10.0, 10.0, 0.01), (0.5, 0.5, 0.5))]
+            )
+            # Turn the box so that its thin side faces the camera.
+            R = pose[:3, :3]
+            q = _matrix_to_quat(R)
+            pybullet.resetBasePositionAndOrientation(
+                wall[0], centre.tolist(), q, physicsClientId=client
+            )
+            _, _, _, z, _ = pybullet.getCameraImage(
+                camera.width,
+                camera.height,
+                render.view_matrix(pose),
+                render.projection_matrix(camera),
+                renderer=pybullet.ER_TINY_RENDERER,
+                physicsClientId=client,
+            )
+            depth = render.linearise_depth(np.reshape(z, (camera.height, camera.width)))
+            assert np.allclose(depth, distance, atol=0.005), (distance, depth.min(), depth.max())
+            pybullet.removeBody(wall[0], physicsClientId=client)
+    finally:
+        pybullet.disconnect(client)
+    assert np.isclose(render.linearise_depth(0.0), render.NEAR)
+    assert np.isclose(render.linearise_depth(1.0), render.FAR)
+
+
+def _matrix_to_quat(R):
+    w = np.sqrt(max(1e-12, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    return [
+        (R[2, 1] - R[1, 2]) / (4 * w),
+        (R[0, 2] - R[2, 0]) / (4 * w),
+        (R[1, 0] - R[0, 1]) / (4 * w),
+        w,
+    ]
+
+
+def test_depth_camera_sits_at_the_depth_to_colour_offset():
+    marker = np.array([0.1, 0.05, 2.5])  # colour optical frame
+    pose = scene.world_from_colour()
+    centre = pose[:3, :3] @ marker + pose[:3, 3]
+    box = scene.Box("marker", tuple(centre), (0.04, 0.04, 0.04), (1.0, 0.0, 0.0))
+    offset = np.array([-0.3, 0.0, 0.0])  # exaggerated, so the shift is many pixels
+    far_away = np.tile([0.0, 0.0, -50.0], (15, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (15, 1))
+    with render.SceneRenderer(0.5, boxes=[box], depth_to_colour=offset) as r:
+        _, depth = r.render(*far_away)
+        rows, cols = np.nonzero(depth > 0)
+        expected, _ = r.depth_camera.project(marker - offset)
+        unshifted, _ = r.depth_camera.project(marker)
+        assert abs(cols.mean() - expected[0]) < 0.6 and abs(rows.mean() - expected[1]) < 0.6
+        assert abs(cols.mean() - unshifted[0]) > 10
+    # The Kinect's own offset is about 5.7 cm sideways.
+    assert np.isclose(np.linalg.norm(KINECT_V2_DEPTH_TO_COLOUR), 0.0569, atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def standing_person():
+    """Link frames of a walking pose, 2.8 m in front of the camera, facing it."""
+    with mocap.HumanoidFK() as fk:
+        clip_pose = mocap.load_clip("walk").sample([0.3])
+        world = place(clip_pose, np.pi, (2.8, 0.3))
+        pos, orn = fk.link_frames(world)
+    return pos[0], orn[0]
+
+
+def test_compositing_over_the_room_equals_rendering_both(standing_person):
+    with render.SceneRenderer(0.25) as fast, render.SceneRenderer(0.25, composite=False) as full:
+        rgb_a, depth_a = fast.render(*standing_person)
+        rgb_b, depth_b = full.render(*standing_person)
+    differ = np.any(rgb_a != rgb_b, axis=2)
+    assert differ.mean() < 0.002
+    assert np.mean(np.abs(depth_a - depth_b) > 1e-3) < 0.002
+
+
+def test_person_is_a_solid_body_where_its_joints_project(standing_person):
+    empty = np.tile([0.0, 0.0, -50.0], (15, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (15, 1))
+    with render.SceneRenderer(0.25) as r:
+        rgb, depth = r.render(*standing_person)
+        room_rgb, room_depth = r.render(*empty)
+        camera = r.colour_camera
+    silhouette = np.any(rgb != room_rgb, axis=2)
+    joints = scene.to_colour_optical(
+        retarget.kinect_joints(standing_person[0][None], standing_person[1][None])[0]
+    )
+    pixels, z = camera.project(joints)
+    inside = [silhouette[int(round(v)), int(round(u))] for u, v in pixels]
+    assert sum(inside) >= 23  # hand tips and thumbs may sit at the very edge
+    # A body, not a stick figure: the silhouette is many pixels wide along the bones.
+    bone_px = sum(np.linalg.norm(pixels[a] - pixels[b]) for a, b in ((0, 20), (12, 14), (16, 18)))
+    assert silhouette.sum() > 8 * bone_px
+    # The depth camera sees the torso's front a little before the spine joint.
+    spine = joints[1]
+    (u, v), _ = r.depth_camera.project(spine - KINECT_V2_DEPTH_TO_COLOUR)
+    d = depth[int(round(v)), int(round(u))]
+    assert spine[2] - 0.25 < d < spine[2]
+    assert np.all(room_depth > 0) and np.all(room_depth <= render.DEPTH_RANGE[1])  # walls all round
