@@ -47,7 +47,9 @@ demo: venv
 inspect: venv
 	$(HMPO) inspect --dataset $(DATASET) --root $(DATA_ROOT)
 
+# The sampling-planner peer (pybullet-planning) is a bench-only dependency.
 bench: venv
+	$(PY) -m pip install -q -e ".[bench]"
 	$(PY) -m bench.run
 
 # Filled in by later issues; until then they say so and fail.

@@ -23,6 +23,7 @@ GROUPS: dict[str, list[str]] = {
         "bench.bench_foundation_demo",
     ],
     "render": ["bench.bench_render"],
+    "planner": ["bench.bench_planner"],
 }
 
 OUT_DIR = Path("runs/bench")

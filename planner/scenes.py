@@ -1,0 +1,436 @@
+"""Seeded planning scenes: Fetch, tables and a bookshelf as boxes, a recorded human, a reach task.
+
+``make_scene(seed, index, robot, skeleton, timestamps, bones)`` is reproducible from
+``(seed, index)`` alone. Obstacles are solid boxes in ``base_link`` (x forward, y left, z up):
+a start table in front, a second table to one side (or none) and a bookshelf to the other,
+at least 0.1 m apart. The task moves the gripper from a point above the start table to a
+random goal above the second table, in front of the shelf, or elsewhere above the first
+table; both ends are solved by the robot's IK and rejected unless collision-free with margin
+(furniture, the robot's own body, a keep-out cube around the head camera).
+
+The human is any skeleton sequence (T, J, 3). Dataset skeletons are in the camera optical
+frame, and the head camera *is* the dataset camera, so ``frame="camera"`` puts torso and head
+where that camera stood (``SceneParams.camera_torso`` / ``camera_tilt``) and maps the joints
+with ``robot.camera_pose(reference)``. ``placement="near_path"`` then moves the whole sequence
+(one rigid xy shift and yaw) so that the person passes close to the straight-line gripper
+path, which makes every scene a real avoidance problem; ``"recorded"`` keeps it as filmed.
+:func:`synthetic_walker` gives a simple walking Kinect v2 skeleton for tests and benches.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmpo.skeletons import KINECT_V2
+
+from .geometry import Boxes, box_box
+from .human import HumanMotion
+from .kinematics import ArmModel
+
+
+@dataclass
+class Scene:
+    """One planning problem: robot reference pose, obstacles, task and the true human."""
+
+    seed: int
+    index: int
+    reference: np.ndarray  # (n_dof,) full joint vector at the start
+    q_start: np.ndarray  # (M,) planning joints at the start
+    q_goal: np.ndarray  # (M,)
+    start_xyz: np.ndarray
+    goal_xyz: np.ndarray
+    duration: float
+    obstacles: Boxes
+    obstacle_names: tuple[str, ...]
+    human: HumanMotion
+    camera_pose: np.ndarray  # (4, 4) optical frame in base_link
+
+    def reference_at(self, q_plan: np.ndarray, model: ArmModel) -> np.ndarray:
+        """The full joint vector with the planning joints set to ``q_plan``."""
+        return model.full(q_plan, self.reference)[0]
+
+
+def _yaw(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def synthetic_walker(
+    seconds: float = 8.0,
+    fps: float = 30.0,
+    start: tuple[float, float] = (1.2, -1.2),
+    end: tuple[float, float] = (1.2, 1.2),
+    speed_scale: float = 1.0,
+    reach: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A Kinect v2 skeleton (T, 25, 3) in base_link walking from ``start`` to ``end`` (xy, m).
+
+    Legs and arms swing at a walking cadence; ``reach`` (0..1) lifts the right hand forward.
+    Returns (joints, timestamps). Not a motion model: a moving obstacle with human proportions.
+    """
+    n = int(round(seconds * fps)) + 1
+    t = np.arange(n) / fps
+    s = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / seconds, 0, 1) * speed_scale)
+    s = np.clip(s, 0.0, 1.0)
+    p0, p1 = np.asarray(start, float), np.asarray(end, float)
+    hip_xy = p0[None] + s[:, None] * (p1 - p0)[None]
+    heading = np.arctan2(*(p1 - p0)[::-1])
+    fwd = np.array([np.cos(heading), np.sin(heading), 0.0])
+    left = np.array([-np.sin(heading), np.cos(heading), 0.0])
+    phase = 2 * np.pi * 1.8 * t
+    J = np.zeros((n, 25, 3))
+    hip = np.concatenate([hip_xy, np.full((n, 1), 0.95)], axis=1)
+    up = np.array([0.0, 0.0, 1.0])
+
+    def put(i, p):
+        J[:, i] = p
+
+    put(0, hip)
+    put(1, hip + 0.25 * up)
+    put(20, hip + 0.48 * up)
+    put(2, hip + 0.55 * up)
+    put(3, hip + 0.70 * up)
+    swing = np.sin(phase)[:, None]
+    for side, (sh, el, wr, ha, tip, th, hp, kn, an, ft) in (
+        (1.0, (4, 5, 6, 7, 21, 22, 12, 13, 14, 15)),
+        (-1.0, (8, 9, 10, 11, 23, 24, 16, 17, 18, 19)),
+    ):
+        shoulder = hip + 0.46 * up + side * 0.19 * left
+        arm_swing = -side * swing * 0.25
+        lift = reach if side < 0 else 0.0
+        elbow = shoulder - 0.28 * up * (1 - lift) + (arm_swing * 0.3 + 0.28 * lift) * fwd
+        wrist = elbow - 0.25 * up * (1 - lift) + (arm_swing * 0.4 + 0.25 * lift) * fwd
+        hand = wrist + 0.08 * (fwd * lift - up * (1 - lift))
+        hipj = hip + side * 0.09 * left
+        leg = side * swing * 0.3
+        knee = hipj - 0.45 * up + leg * 0.45 * fwd
+        ankle = knee - 0.43 * up + leg * 0.35 * fwd
+        foot = ankle + 0.12 * fwd - 0.05 * up
+        for i, p in ((sh, shoulder), (el, elbow), (wr, wrist), (ha, hand), (hp, hipj)):
+            put(i, p)
+        for i, p in ((kn, knee), (an, ankle), (ft, foot)):
+            put(i, p)
+        put(tip, hand + 0.05 * (fwd * lift - up * (1 - lift)))
+        put(th, hand + 0.03 * side * left)
+    return J, t
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """Ranges the generator draws from (metres, radians, seconds)."""
+
+    table_height: tuple[float, float] = (0.68, 0.80)
+    table_depth: tuple[float, float] = (0.5, 0.7)
+    table_width: tuple[float, float] = (0.7, 1.0)
+    table_distance: tuple[float, float] = (0.45, 0.65)
+    shelf_size: tuple[float, float, float] = (0.35, 0.8, 1.7)
+    shelf_distance: tuple[float, float] = (0.6, 0.8)
+    second_table_prob: float = 0.8
+    torso: tuple[float, float] = (0.0, 0.3)
+    head_tilt: tuple[float, float] = (0.15, 0.45)
+    # Torso and head tilt for camera-frame (dataset) skeletons: the dataset camera's pose.
+    # Default: the demo room's Kinect, 1.05 m up (torso down) and pitched 5 deg down
+    # (hmpo.demo.scene.CAMERA_PITCH_DEG); head_tilt_joint > 0 pitches the camera down.
+    camera_torso: float = 0.0
+    camera_tilt: float = float(np.deg2rad(5.0))
+    start_height: tuple[float, float] = (0.15, 0.3)
+    clearance: float = 0.05
+    furniture_gap: float = 0.1
+    human_gap: tuple[float, float] = (0.25, 0.5)
+    # The person keeps this much (m, beyond a 0.08 m body radius) from the arm held at the
+    # start during the first second and at the goal during the last: the fixed ends of the
+    # task must be reachable without contact for a scene to be solvable.
+    end_clearance: float = 0.15
+    max_tries: int = 60
+
+
+def _box(center, yaw, half) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.asarray(center, float), _yaw(yaw), np.asarray(half, float)
+
+
+def _collision_free(
+    model: ArmModel, q_plan, reference, boxes: Boxes, margin: float, allowed=None
+) -> bool:
+    poses = model.box_poses(np.asarray(q_plan)[None], reference)
+    for b in range(len(model.box_half)):
+        for o in range(len(boxes)):
+            if allowed is not None and not allowed[b, o]:
+                continue
+            d, _, _ = box_box(
+                poses.centers[0, b], poses.rotations[0, b], model.box_half[b],
+                boxes.centers[o], boxes.rotations[o], boxes.half_extents[o] + margin,
+            )  # fmt: skip
+            if d > 0:
+                return False
+    return True
+
+
+def _apart(boxes: Boxes, gap: float) -> bool:
+    """Whether every pair of furniture boxes is at least ``gap`` apart (no overlapping tables)."""
+    for a in range(len(boxes)):
+        for b in range(a + 1, len(boxes)):
+            d, _, _ = box_box(
+                boxes.centers[a], boxes.rotations[a], boxes.half_extents[a] + gap,
+                boxes.centers[b], boxes.rotations[b], boxes.half_extents[b],
+            )  # fmt: skip
+            if d > 0:
+                return False
+    return True
+
+
+def _above_table(rng, c, R, h, height) -> np.ndarray:
+    # The near half of the top (the side facing the robot, which sits at the origin).
+    near = -np.sign((R.T @ -c)[0]) if abs((R.T @ -c)[0]) > 1e-9 else 1.0
+    x = -near * rng.uniform(0.1, 0.8) * h[0]
+    local = np.array([x, rng.uniform(-0.7, 0.7) * h[1], h[2]])
+    return c + R @ local + np.array([0.0, 0.0, height])
+
+
+# Arm out in front, elbow up, wrist pointing down: IK from here finds the natural table-top
+# solutions rather than an elbow under the table.
+READY_ARM = np.array([0.0, 0.1, 0.0, 1.4, 0.0, 1.0, 0.0])
+
+
+def _ik_clear(rng, model: ArmModel, ref, target, obstacles: Boxes, clearance: float, tries=6):
+    """A collision-free, in-limit IK solution for the gripper at ``target``, or None."""
+    from hmpo.robot.ik import solve_arm_ik
+
+    robot = model.robot
+    arm = model.planning_joints
+    bc, bR, bh = model.body_boxes(ref)
+    body = Boxes(bc, bR, bh)
+    for attempt in range(tries):
+        q_init = ref.copy()
+        q_init[arm] = READY_ARM + (0.0 if attempt == 0 else rng.normal(0, 0.4, len(arm)))
+        res = solve_arm_ik(
+            robot, q_init, target, n_seeds=1 if attempt == 0 else 4,
+            seed=int(rng.integers(1 << 30)),
+        )  # fmt: skip
+        if not res.converged:
+            continue
+        q = res.q[arm]
+        if (q < model.lower + 0.02).any() or (q > model.upper - 0.02).any():
+            continue
+        if not _collision_free(model, q, ref, obstacles, clearance):
+            continue
+        if not _collision_free(model, q, ref, body, 0.0, model.body_allowed):
+            continue
+        return q.copy()
+    return None
+
+
+def make_scene(
+    seed: int,
+    index: int,
+    model: ArmModel,
+    skeleton: np.ndarray,
+    timestamps: np.ndarray,
+    bones=KINECT_V2.bones,
+    frame: str = "base",
+    placement: str = "near_path",
+    params: SceneParams | None = None,
+) -> Scene:
+    """Scene ``index`` of the family ``seed`` with the given human sequence (T, J, 3).
+
+    ``frame`` says whether ``skeleton`` is in ``"base"`` (base_link) or ``"camera"`` (head
+    camera optical frame, as datasets store it) coordinates; for ``"camera"`` the torso and
+    head tilt are ``params.camera_torso`` / ``camera_tilt`` (the dataset camera's pose)
+    instead of random draws. Raises RuntimeError if no valid
+    scene is found within ``params.max_tries`` draws (never seen with the defaults).
+    """
+    p = params or SceneParams()
+    robot = model.robot
+    rng = np.random.default_rng([int(seed), int(index)])
+    for _ in range(p.max_tries):
+        ref = np.array(robot.default_pose, dtype=np.float64)
+        names = list(robot.joint_names)
+        torso, tilt = rng.uniform(*p.torso), rng.uniform(*p.head_tilt)
+        if frame == "camera":
+            # The head camera IS the dataset camera: put torso and head where that camera
+            # stood, or a random tilt would rotate the person into (or above) the floor.
+            torso, tilt = p.camera_torso, p.camera_tilt
+        ref[names.index("torso_lift_joint")] = torso
+        ref[names.index("head_tilt_joint")] = tilt
+        side = rng.choice([-1.0, 1.0])
+        boxes, labels = [], []
+        th = rng.uniform(*p.table_height)
+        half = np.array([rng.uniform(*p.table_depth), rng.uniform(*p.table_width), th]) / 2
+        ang = side * rng.uniform(0.0, 0.35)
+        d = rng.uniform(*p.table_distance) + half[0]
+        boxes.append(
+            _box([d * np.cos(ang), d * np.sin(ang), th / 2], ang + rng.normal(0, 0.15), half)
+        )
+        labels.append("table")
+        if rng.uniform() < p.second_table_prob:
+            th2 = rng.uniform(*p.table_height)
+            half2 = np.array([rng.uniform(*p.table_depth), rng.uniform(*p.table_width), th2]) / 2
+            ang2 = -side * rng.uniform(1.3, 1.6)
+            d2 = rng.uniform(*p.table_distance) + half2[0]
+            c2 = [d2 * np.cos(ang2), d2 * np.sin(ang2), th2 / 2]
+            boxes.append(_box(c2, ang2 + rng.normal(0, 0.15), half2))
+            labels.append("table")
+        sd, sw, sh = p.shelf_size
+        # The shelf stands on the other side of the robot from the second table.
+        ang3 = side * rng.uniform(1.3, 1.8) if len(boxes) == 2 else -side * rng.uniform(1.0, 1.6)
+        d3 = rng.uniform(*p.shelf_distance) + sd / 2
+        boxes.append(
+            _box([d3 * np.cos(ang3), d3 * np.sin(ang3), sh / 2], ang3, [sd / 2, sw / 2, sh / 2])
+        )
+        labels.append("bookshelf")
+        obstacles = Boxes(
+            np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes]),
+            np.array([b[2] for b in boxes]),
+        )  # fmt: skip
+        if not _apart(obstacles, p.furniture_gap):
+            continue
+        c0, R0, h0 = obstacles.centers[0], obstacles.rotations[0], obstacles.half_extents[0]
+        start_xyz = _above_table(rng, c0, R0, h0, rng.uniform(*p.start_height))
+        goal_kind = rng.integers(3) if len(boxes) == 3 else rng.choice([0, 2])
+        if goal_kind == 0:
+            k = 1 if len(boxes) == 3 else 0
+            c, R, h = obstacles.centers[k], obstacles.rotations[k], obstacles.half_extents[k]
+            goal_xyz = _above_table(rng, c, R, h, rng.uniform(0.1, 0.35))
+        elif goal_kind == 1:
+            c, R, h = obstacles.centers[0], obstacles.rotations[0], obstacles.half_extents[0]
+            goal_xyz = _above_table(rng, c, R, h, rng.uniform(0.1, 0.35))
+        else:
+            c, R, h = obstacles.centers[-1], obstacles.rotations[-1], obstacles.half_extents[-1]
+            face = R @ np.array(
+                [-h[0] - rng.uniform(0.12, 0.22), rng.uniform(-0.5, 0.5) * h[1], 0.0]
+            )
+            goal_xyz = np.array([c[0] + face[0], c[1] + face[1], rng.uniform(0.8, 1.3)])
+        if np.linalg.norm(start_xyz[:2]) > 1.2 or np.linalg.norm(goal_xyz[:2]) > 1.2:
+            continue
+        q_start = _ik_clear(rng, model, ref, start_xyz, obstacles, p.clearance)
+        if q_start is None:
+            continue
+        ref = model.full(q_start, ref)[0]
+        q_goal = _ik_clear(rng, model, ref, goal_xyz, obstacles, p.clearance)
+        if q_goal is None:
+            continue
+        dq = np.abs(q_goal - q_start) / model.velocity_limits
+        duration = float(np.ceil(max(3.0, 3.0 * dq.max()) * 2) / 2)
+        cam = robot.camera_pose(ref[None])[0]
+        joints = np.asarray(skeleton, dtype=np.float64)
+        if frame == "camera":
+            joints = joints @ cam[:3, :3].T + cam[:3, 3]
+        elif frame != "base":
+            raise ValueError("frame must be 'base' or 'camera'")
+        ts = np.asarray(timestamps, dtype=np.float64) - float(timestamps[0])
+        bones_t = tuple((int(a), int(b)) for a, b in bones)
+        if placement == "near_path":
+            placed = None
+            for _ in range(10):
+                cand = _place_near_path(rng, model, ref, q_start, q_goal, duration, joints, ts, p)
+                human = HumanMotion(ts, cand, bones_t)
+                if _ends_clear(model, ref, q_start, q_goal, duration, human, p.end_clearance):
+                    placed = cand
+                    break
+            if placed is None:
+                continue
+            joints = placed
+        elif placement != "recorded":
+            raise ValueError("placement must be 'near_path' or 'recorded'")
+        human = HumanMotion(ts, joints, bones_t)
+        return Scene(
+            seed=int(seed), index=int(index), reference=ref, q_start=q_start, q_goal=q_goal,
+            start_xyz=start_xyz, goal_xyz=goal_xyz, duration=duration, obstacles=obstacles,
+            obstacle_names=tuple(labels), human=human, camera_pose=cam,
+        )  # fmt: skip
+    raise RuntimeError(f"no valid scene for seed {seed} index {index}")
+
+
+def _ends_clear(model, ref, q_start, q_goal, duration, human: HumanMotion, clearance) -> bool:
+    from .geometry import segment_box
+
+    bones = np.asarray(human.bones)
+    for q, t0, t1 in ((q_start, 0.0, 1.0), (q_goal, duration - 1.0, duration)):
+        poses = model.box_poses(q[None], ref)
+        for t in np.linspace(t0, t1, 11):
+            j = human.at(np.array([t]))[0]
+            for a, b in bones:
+                for k in range(len(model.box_half)):
+                    d = segment_box(
+                        j[a], j[b], poses.centers[0, k], poses.rotations[0, k], model.box_half[k]
+                    )[0]
+                    if d < 0.08 + clearance:
+                        return False
+    return True
+
+
+def _place_near_path(rng, model, ref, q_start, q_goal, duration, joints, ts, p: SceneParams):
+    # Rigid yaw + xy shift so the pelvis at a random mid-task time stands a chosen gap beyond
+    # the straight-line gripper point at that time, on the far side from the robot.
+    t_star = rng.uniform(0.3, 0.7) * duration
+    s = t_star / duration
+    s = 3 * s**2 - 2 * s**3
+    q_mid = q_start + s * (q_goal - q_start)
+    robot = model.robot
+    T = robot.fk(model.full(q_mid, ref))[0]
+    grip = T[robot.link_index("gripper_link"), :3, 3]
+    frame_i = int(np.clip(np.searchsorted(ts, t_star), 0, len(ts) - 1))
+    pelvis = joints[frame_i, 0]
+    direction = grip[:2] / max(np.linalg.norm(grip[:2]), 1e-6)
+    target = grip[:2] + direction * rng.uniform(*p.human_gap) + rng.normal(0, 0.05, 2)
+    # Turn the sequence so that the person walks across the robot's view (tangentially), not
+    # into the robot's base, which no arm motion could avoid.
+    i0 = int(np.clip(np.searchsorted(ts, t_star - 1.0), 0, len(ts) - 1))
+    i1 = int(np.clip(np.searchsorted(ts, t_star + 1.0), 0, len(ts) - 1))
+    walk = joints[i1, 0, :2] - joints[i0, 0, :2]
+    if np.linalg.norm(walk) > 0.2:
+        tangent = np.arctan2(direction[0], -direction[1]) + rng.choice([0.0, np.pi])
+        yaw = tangent - np.arctan2(walk[1], walk[0]) + rng.normal(0, 0.3)
+    else:
+        yaw = rng.uniform(-np.pi, np.pi)
+    R = _yaw(yaw)
+    out = (joints - np.array([pelvis[0], pelvis[1], 0.0])) @ R.T
+    out[..., :2] += target
+    return out
+
+
+def occlusion_scene(
+    model: ArmModel,
+    start_xyz: tuple[float, float, float] = (0.6, 0.3, 1.0),
+    goal_xyz: tuple[float, float, float] = (0.35, -0.55, 0.8),
+    person_xy: tuple[float, float] = (1.7, 0.05),
+    duration: float = 4.0,
+) -> Scene:
+    """A fixed scene where the arm starts between the head camera and a standing person.
+
+    The gripper starts in the camera's line of sight to the person and ends to the side: the
+    baseline follows the shortest motion, the occlusion-aware planner should clear the view
+    sooner. One table in front, a shelf to the left; the person idles with a small sway.
+    """
+    robot = model.robot
+    rng = np.random.default_rng(12345)
+    ref = np.array(robot.default_pose, dtype=np.float64)
+    names = list(robot.joint_names)
+    ref[names.index("torso_lift_joint")] = 0.2
+    ref[names.index("head_tilt_joint")] = 0.2
+    obstacles = Boxes(
+        np.array([[0.85, 0.0, 0.36], [0.2, 0.95, 0.85]]),
+        np.array([np.eye(3), np.eye(3)]),
+        np.array([[0.25, 0.5, 0.36], [0.4, 0.17, 0.85]]),
+    )
+    q_start = _ik_clear(rng, model, ref, np.asarray(start_xyz), obstacles, 0.05, tries=12)
+    if q_start is None:
+        raise RuntimeError("occlusion scene: start not reachable")
+    ref = model.full(q_start, ref)[0]
+    q_goal = _ik_clear(rng, model, ref, np.asarray(goal_xyz), obstacles, 0.05, tries=12)
+    if q_goal is None:
+        raise RuntimeError("occlusion scene: goal not reachable")
+    px, py = person_xy
+    joints, ts = synthetic_walker(
+        seconds=duration + 4.0, start=(px, py - 0.05), end=(px, py + 0.05)
+    )
+    joints = joints[..., :] @ _yaw(np.pi / 2).T  # face the robot (walker heads along +y)
+    joints[..., :2] += np.array([px, py]) - joints[0, 0, :2]
+    human = HumanMotion(ts, joints, tuple((int(a), int(b)) for a, b in KINECT_V2.bones))
+    return Scene(
+        seed=-1, index=0, reference=ref, q_start=q_start, q_goal=q_goal,
+        start_xyz=np.asarray(start_xyz, float), goal_xyz=np.asarray(goal_xyz, float),
+        duration=duration, obstacles=obstacles, obstacle_names=("table", "bookshelf"),
+        human=human, camera_pose=robot.camera_pose(ref[None])[0],
+    )  # fmt: skip
