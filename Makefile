@@ -8,6 +8,8 @@ DATASET ?= demo
 DATA_ROOT ?= data/demo
 DEMO_ROOT ?= data/demo
 WORKERS ?= 2
+EXECUTOR ?= local
+MANIFESTS ?= data/manifests/$(DATASET)
 
 PY := $(VENV)/bin/python
 HMPO := $(VENV)/bin/hmpo
@@ -19,7 +21,7 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(TORCH)
-	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q -e ".[dev,ray]"
 	touch $@
 
 venv: $(STAMP)
@@ -52,8 +54,13 @@ bench: venv
 	$(PY) -m pip install -q -e ".[bench]"
 	$(PY) -m bench.run
 
+# Staged, restartable: reruns skip finished sequences; FORCE=1 redoes all.
+augment: venv
+	$(HMPO) augment --dataset $(DATASET) --root $(DATA_ROOT) --out $(MANIFESTS) \
+		--workers $(WORKERS) --executor $(EXECUTOR) $(if $(FORCE),--force,)
+
 # Filled in by later issues; until then they say so and fail.
-augment train eval plan-eval: venv
+train eval plan-eval: venv
 	@echo "make $@: not built yet (see the open issues); nothing was run." >&2; exit 2
 
 clean:

@@ -24,6 +24,8 @@ GROUPS: dict[str, list[str]] = {
     ],
     "render": ["bench.bench_render"],
     "planner": ["bench.bench_planner"],
+    "augment": ["bench.bench_augment"],
+    "dataloader": ["bench.bench_dataloader"],
 }
 
 OUT_DIR = Path("runs/bench")

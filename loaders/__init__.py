@@ -26,3 +26,15 @@ __all__ = [
     "reader_names",
     "resolve_inside",
 ]
+
+# The torch Dataset is imported on first use, so that ``import loaders`` stays free of torch.
+_LAZY = {"OcclusionDataset": "loaders.dataset", "prerender": "loaders.dataset_prerender"}
+__all__ += list(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'loaders' has no attribute {name!r}")

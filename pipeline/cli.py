@@ -1,0 +1,115 @@
+"""``hmpo augment``: build the manifests of an augmented dataset (virtual Fetch, labels, folds).
+
+Examples::
+
+    hmpo augment --dataset demo --root data/demo --workers 2
+    hmpo augment --dataset watchnpatch --root /data/wnp --out data/manifests/wnp --executor ray
+
+Exit status: 0 when every unit succeeded, 1 when some failed (the report lists them; the
+product holds the others), 2 for bad arguments or an unusable dataset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+
+from loaders import DatasetFormatError, reader_names
+from pipeline.executors import EXECUTORS
+from pipeline.motion import MotionParams
+from pipeline.registry import STAGE_ORDER
+from pipeline.runner import JobLocked, run_job
+from pipeline.spec import JobSpec, OcclusionParams
+from pipeline.summary import format_report
+
+
+def _reader_param(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hmpo augment", description=__doc__.split("\n\n")[0])
+    p.add_argument("--dataset", default="demo", choices=reader_names())
+    p.add_argument("--root", default=None, help="raw dataset folder (default: data/<dataset>)")
+    p.add_argument(
+        "--out", default=None, help="manifest folder (default: data/manifests/<dataset>)"
+    )
+    p.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true", help="redo every unit")
+    p.add_argument("--occluded-share", type=float, default=MotionParams.occluded_share,
+                   help="target share of augmented frames with the arm hiding part of the person")  # fmt: skip
+    p.add_argument("--action-table", default=None, help="JSON table of hand/whole-body actions")
+    p.add_argument("--occlusion-width", type=int, default=None,
+                   help="render occlusion in a camera at most this wide (default: full size)")  # fmt: skip
+    p.add_argument("--reader-param", action="append", type=_reader_param, default=[],
+                   metavar="KEY=VALUE", help="reader parameter (JSON value), repeatable")  # fmt: skip
+    p.add_argument("--sequences", nargs="+", default=None, help="only these sequences")
+    p.add_argument("--until", choices=STAGE_ORDER, default="folds", help="last stage to run")
+    p.add_argument("--contact-sheet", default=None, metavar="PNG",
+                   help="also write a contact sheet of augmented frames (needs the images)")  # fmt: skip
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="tqdm progress bars (default: when stderr is a terminal)")  # fmt: skip
+    return p
+
+
+def spec_from_args(args: argparse.Namespace) -> JobSpec:
+    root = args.root or f"data/{args.dataset}"
+    out = args.out or f"data/manifests/{args.dataset}"
+    if not 0.0 <= args.occluded_share <= 1.0:
+        raise ValueError("--occluded-share must be in [0, 1]")
+    return JobSpec(
+        dataset=args.dataset,
+        root=root,
+        out=out,
+        seed=args.seed,
+        reader_params=dict(args.reader_param),
+        motion=replace(MotionParams(), occluded_share=float(args.occluded_share)),
+        occlusion=replace(OcclusionParams(), max_width=args.occlusion_width),
+        action_table=args.action_table,
+        force=args.force,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``hmpo augment``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        spec = spec_from_args(args)
+    except ValueError as error:
+        print(f"hmpo augment: {error}", file=sys.stderr)
+        return 2
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    try:
+        job = run_job(
+            spec, args.executor, args.workers, args.ray_address, progress, args.sequences,
+            args.until,
+        )  # fmt: skip
+    except (DatasetFormatError, JobLocked, ValueError, RuntimeError, KeyError) as error:
+        print(f"hmpo augment: {error}", file=sys.stderr)
+        return 2
+    print(format_report(job.report))
+    status = 0 if job.ok else 1
+    if args.contact_sheet and job.info is not None:
+        from pipeline.contact_sheet import write_contact_sheet
+
+        try:
+            print(f"contact sheet: {write_contact_sheet(spec.out, spec.root, args.contact_sheet)}")
+        except (OSError, ValueError, DatasetFormatError) as error:
+            print(f"hmpo augment: contact sheet: {error}", file=sys.stderr)
+            status = 1
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

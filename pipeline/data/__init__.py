@@ -1,0 +1,1 @@
+"""Data files of the pipeline (the action-kind table)."""

@@ -1,0 +1,146 @@
+"""The pipeline's one seam to ``planner/``: scene, optimiser, certificate, IK, box checks.
+
+Everything the robot-motion stage needs from the planner goes through these functions, so
+that an API change there is fixed here alone. The optimiser runs as the paper's baseline
+configuration (no occlusion term: the augmentation *wants* the arm in view) with a fixed
+capsule radius around the true skeleton; every accepted motion is then certified by the
+planner's dense check against the true skeleton with a clearance, plus the furniture and
+the robot's own body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from functools import lru_cache
+
+import numpy as np
+
+from hmpo.robot import load_fetch
+from hmpo.robot.ik import solve_arm_ik
+from planner.checks import CheckResult, check_trajectory
+from planner.config import PlannerConfig
+from planner.geometry import Boxes, box_box
+from planner.human import HumanMotion, HumanPrediction
+from planner.kinematics import ArmModel
+from planner.optimizer import Planner
+from planner.scenes import Scene, make_scene
+from planner.trajectory import Trajectory
+
+__all__ = [
+    "ArmModel",
+    "Boxes",
+    "CheckResult",
+    "HumanMotion",
+    "Scene",
+    "Trajectory",
+    "arm_model",
+    "certify",
+    "config_clear",
+    "furniture_scene",
+    "hold",
+    "make_planner",
+    "planner_config",
+    "plan_move",
+    "solve_gripper_ik",
+]
+
+
+@lru_cache(maxsize=1)
+def arm_model() -> ArmModel:
+    """The planner's view of the process-wide Fetch (built once per process)."""
+    return ArmModel(load_fetch())
+
+
+def furniture_scene(
+    seed: int, index: int, model: ArmModel, skeleton_camera: np.ndarray, timestamps: np.ndarray,
+    bones,
+) -> Scene:  # fmt: skip
+    """Tables and a bookshelf, a torso/head reference and a start pose, from the planner's
+    seeded generator; the person stays where the dataset filmed them (``recorded``)."""
+    return make_scene(
+        seed, index, model, skeleton_camera, timestamps, bones, frame="camera",
+        placement="recorded",
+    )  # fmt: skip
+
+
+def planner_config(radius: float) -> PlannerConfig:
+    return PlannerConfig.baseline(fixed_radius=float(radius))
+
+
+def config_summary(radius: float) -> dict:
+    """The optimiser settings, for the stage parameters (so a change redoes the stage)."""
+    cfg = asdict(planner_config(radius))
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.items()}
+
+
+def make_planner(
+    model: ArmModel, obstacles: Boxes, reference: np.ndarray, radius: float
+) -> Planner:
+    return Planner(model, obstacles, reference, planner_config(radius))
+
+
+def plan_move(
+    planner: Planner, human: HumanMotion, q_start: np.ndarray, q_goal: np.ndarray,
+    t0: float, t1: float,
+) -> Trajectory:  # fmt: skip
+    """Optimise q_start (at rest, t0) -> q_goal (at rest, t1) around the true human."""
+    planner.set_start(q_start)
+    inside = human.timestamps[(human.timestamps > t0) & (human.timestamps < t1)]
+    times = np.concatenate([[t0], inside, [t1]])
+    joints = human.at(times)
+    prediction = HumanPrediction(times, joints, human.bones, np.ones(joints.shape[:2]))
+    return planner.plan(q_start, q_goal, t0, t1, prediction=prediction).trajectory
+
+
+def hold(q: np.ndarray, t0: float, t1: float) -> Trajectory:
+    """The arm resting at ``q`` over [t0, t1]."""
+    q = np.asarray(q, dtype=np.float64)
+    return Trajectory(np.array([t0, t1]), np.vstack([q, q]), np.zeros((2, len(q))))
+
+
+def certify(
+    planner: Planner, trajectory: Trajectory, human: HumanMotion, clearance: float,
+    t0: float, t1: float,
+) -> CheckResult:  # fmt: skip
+    """Dense certified check on [t0, t1]: furniture (raw boxes), the robot body (pairs that
+    do not touch at the start), and the true skeleton's capsules of radius ``clearance``."""
+    model = planner.model
+    planner.set_start(trajectory.at(np.array([t0]))[0][0])
+    obstacles = planner.obstacles.concat(planner.body)
+    return check_trajectory(
+        model, planner.reference, trajectory, obstacles, planner.allowed, human,
+        float(clearance), float(t0), float(t1),
+    )  # fmt: skip
+
+
+def config_clear(
+    model: ArmModel, q_plan: np.ndarray, reference: np.ndarray, obstacles: Boxes, margin: float
+) -> bool:
+    """Whether the arm at ``q_plan`` keeps ``margin`` from every box and clear of its body."""
+    poses = model.box_poses(np.asarray(q_plan)[None], reference)
+    bc, bR, bh = model.body_boxes(reference)
+    body_allowed = model.body_allowed
+    for b in range(len(model.box_half)):
+        c, R, h = poses.centers[0, b], poses.rotations[0, b], model.box_half[b]
+        for o in range(len(obstacles)):
+            oc, oR, oh = obstacles.centers[o], obstacles.rotations[o], obstacles.half_extents[o]
+            if box_box(c, R, h, oc, oR, oh + margin)[0] > 0:
+                return False
+        for o in range(len(bh)):
+            if body_allowed[b, o] and box_box(c, R, h, bc[o], bR[o], bh[o])[0] > 0:
+                return False
+    return True
+
+
+def solve_gripper_ik(
+    model: ArmModel, reference: np.ndarray, q_plan: np.ndarray, target: np.ndarray, seed: int
+) -> np.ndarray | None:
+    """Arm joints putting the gripper at ``target`` (base_link), inside the limits, or None."""
+    q_init = model.full(q_plan, reference)[0]
+    result = solve_arm_ik(model.robot, q_init, target, n_seeds=4, seed=int(seed))
+    if not result.converged:
+        return None
+    q = result.q[model.planning_joints]
+    if (q < model.lower + 0.02).any() or (q > model.upper - 0.02).any():
+        return None
+    return q.copy()
