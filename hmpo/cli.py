@@ -11,7 +11,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("loaders.inspect:main", "print what a reader sees in a raw dataset"),
     "demo-data": ("hmpo.demo.build:main", "build the embedded demo dataset"),
     "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
-    "augment": ("pipeline.cli:main", "build an augmented dataset's manifests (staged, restartable)"),
+    "augment": ("pipeline.cli:main", "build an augmented dataset's manifests"),
     "preview": ("renderers.preview:main", "PNG contact sheet of frames rendered with the robot"),
 }
 
