@@ -10,6 +10,11 @@ DEMO_ROOT ?= data/demo
 WORKERS ?= 2
 EXECUTOR ?= local
 MANIFESTS ?= data/manifests/$(DATASET)
+# The paper's full protocol is the default; the demo dataset gets the CPU-sized config.
+CONFIG ?= $(if $(filter demo,$(DATASET)),demo,default)
+FOLD ?= 0
+VARIANT ?= hmpo
+DEVICE ?= auto
 
 PY := $(VENV)/bin/python
 HMPO := $(VENV)/bin/hmpo
@@ -59,8 +64,15 @@ augment: venv
 	$(HMPO) augment --dataset $(DATASET) --root $(DATA_ROOT) --out $(MANIFESTS) \
 		--workers $(WORKERS) --executor $(EXECUTOR) $(if $(FORCE),--force,)
 
-# Filled in by later issues; until then they say so and fail.
-train eval plan-eval: venv
+train: venv
+	$(HMPO) train --manifests $(MANIFESTS) --config $(CONFIG) --fold $(FOLD) \
+		--variant $(VARIANT) --device $(DEVICE)
+
+eval: venv
+	$(HMPO) eval --manifests $(MANIFESTS) --config $(CONFIG) --out runs/eval
+
+# Filled in by a later issue; until then it says so and fails.
+plan-eval: venv
 	@echo "make $@: not built yet (see the open issues); nothing was run." >&2; exit 2
 
 clean:

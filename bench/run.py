@@ -26,6 +26,7 @@ GROUPS: dict[str, list[str]] = {
     "planner": ["bench.bench_planner"],
     "augment": ["bench.bench_augment"],
     "dataloader": ["bench.bench_dataloader"],
+    "train": ["bench.bench_train"],
 }
 
 OUT_DIR = Path("runs/bench")

@@ -12,6 +12,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo-data": ("hmpo.demo.build:main", "build the embedded demo dataset"),
     "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
     "augment": ("pipeline.cli:main", "build an augmented dataset's manifests"),
+    "train": ("models.cli:train_main", "train one predictor variant on one fold"),
+    "eval": ("models.cli:eval_main", "5-fold evaluation: tables, error-vs-horizon plot, JSON"),
     "preview": ("renderers.preview:main", "PNG contact sheet of frames rendered with the robot"),
 }
 

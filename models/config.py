@@ -1,0 +1,206 @@
+"""Training and evaluation configurations: JSON files in ``models/configs/``.
+
+``load_config("demo")`` reads ``models/configs/demo.json``; a path to a JSON
+file works too. Every field has a default (the full protocol of the paper), so
+a file only lists what it changes. ``overrides`` take dotted keys
+(``{"train.epochs": 2}``) so that tests and the command line can shrink a run
+without another file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from models.variants import VARIANTS
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+HORIZONS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+@dataclass
+class DataConfig:
+    """What the Dataset renders: crop size, history length, prediction horizons."""
+
+    crop: int = 224
+    history: int = 4
+    horizons: tuple[float, ...] = HORIZONS
+    seed: int = 0
+    num_workers: int = 0
+
+
+@dataclass
+class BackboneConfig:
+    """The image encoders: one ResNet-18 per image channel.
+
+    ``trainable="auto"`` freezes the backbones when ``weights`` (a local
+    torchvision ResNet-18 state dict, ImageNet for the paper) is given and
+    trains them from scratch otherwise. Frozen backbones have their features
+    computed once and cached (``cache_features``).
+    """
+
+    width: int = 64
+    features: int = 1000
+    weights: str | None = None
+    trainable: bool | str = "auto"
+    cache_features: bool = True
+    extract_batch_size: int = 32
+
+    def is_trainable(self) -> bool:
+        if self.trainable == "auto":
+            return self.weights is None
+        if isinstance(self.trainable, bool):
+            return self.trainable
+        raise ValueError(
+            f"backbone.trainable must be true, false or 'auto', not {self.trainable!r}"
+        )
+
+
+@dataclass
+class NetworkConfig:
+    """Section 4.1: the fully connected layer of 1,000 and the LSTM after it."""
+
+    fc: int = 1000
+    lstm_hidden: int = 512
+    lstm_layers: int = 1
+    dropout: float = 0.2
+
+
+@dataclass
+class LossConfig:
+    """Weights of the four heads' losses."""
+
+    joints: float = 1.0
+    action: float = 1.0
+    occlusion: float = 0.5
+    confidence: float = 0.5
+
+
+@dataclass
+class TrainConfig:
+    """Optimiser and schedule; ``seed`` fixes initialisation, shuffling and dropout."""
+
+    epochs: int = 30
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    grad_clip: float = 5.0
+    seed: int = 0
+    schedule: str = "cosine"
+    threads: int | None = None
+
+
+@dataclass
+class EKFConfig:
+    """Noise model of the joint-angle EKF baseline (SI units: m, rad, s)."""
+
+    measurement_std: float = 0.03
+    root_acc_std: float = 1.0
+    angle_acc_std: float = 2.0
+    initial_velocity_std: float = 1.0
+    initial_angle_rate_std: float = 3.0
+    iterations: int = 1
+
+
+@dataclass
+class EvalConfig:
+    """The cross-validation protocol: which folds, variants and baselines."""
+
+    folds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    variants: tuple[str, ...] = tuple(VARIANTS)
+    baselines: tuple[str, ...] = ("ekf", "constant_velocity", "zero_velocity", "training_mean")
+    batch_size: int = 64
+    note: str = ""
+
+
+@dataclass
+class Config:
+    """A whole run: data, backbone, network, loss, training, EKF and evaluation."""
+
+    name: str = "default"
+    data: DataConfig = field(default_factory=DataConfig)
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    ekf: EKFConfig = field(default_factory=EKFConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    def digest(self, *sections: str) -> str:
+        """A short hash of the named sections (all when none), for cache and run identity."""
+        d = self.to_dict()
+        if sections:
+            d = {s: d[s] for s in sections}
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _build(cls, values: dict[str, Any], where: str):
+    hints = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        if key not in hints:
+            raise KeyError(f"unknown config key {where}{key!r}; known: {sorted(hints)}")
+        default = getattr(cls(), key)
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = _build(type(default), value, f"{where}{key}.")
+        elif isinstance(default, tuple):
+            kwargs[key] = tuple(value)
+        else:
+            kwargs[key] = value
+    return cls(**kwargs)
+
+
+def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = tree
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+
+
+def config_path(name_or_path: str | os.PathLike) -> Path:
+    path = Path(name_or_path)
+    if path.suffix == ".json" and path.is_file():
+        return path
+    candidate = CONFIG_DIR / f"{name_or_path}.json"
+    if candidate.is_file():
+        return candidate
+    known = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+    raise FileNotFoundError(f"no config {name_or_path!r} (a JSON path or one of {known})")
+
+
+def load_config(
+    name_or_path: str | os.PathLike = "default", overrides: dict[str, Any] | None = None
+) -> Config:
+    """Read a configuration by name or path and apply dotted ``overrides``."""
+    tree = json.loads(config_path(name_or_path).read_text())
+    tree.pop("comment", None)
+    for key, value in (overrides or {}).items():
+        _set_dotted(tree, key, value)
+    config = _build(Config, tree, "")
+    for v in config.eval.variants:
+        if v not in VARIANTS:
+            raise KeyError(f"unknown variant {v!r} in eval.variants")
+    return config
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``["train.epochs=2", "backbone.weights=null"]`` -> dict, values read as JSON when they parse."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"override {item!r} is not KEY=VALUE")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out

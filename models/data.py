@@ -1,0 +1,100 @@
+"""Where samples come from: a manifest folder (``loaders.dataset.OcclusionDataset``) or
+``synthetic:N`` (:class:`models.synthetic.SyntheticOcclusionDataset`), behind one call.
+
+Also the few facts the training and evaluation code needs from a dataset,
+whichever kind: its name, the fold of each sample, the history time step.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from models.config import DataConfig
+
+SYNTHETIC_PREFIX = "synthetic:"
+
+
+def is_synthetic(source: str) -> bool:
+    return str(source).startswith(SYNTHETIC_PREFIX)
+
+
+def make_dataset(
+    source: str,
+    split: str,
+    fold: int,
+    channels: Sequence[str],
+    data: DataConfig,
+) -> Dataset:
+    """The samples of ``source`` (manifest folder or ``synthetic:N``) for one split and fold."""
+    channels = tuple(channels)
+    if is_synthetic(source):
+        from models.synthetic import SyntheticOcclusionDataset
+
+        n = int(str(source)[len(SYNTHETIC_PREFIX) :] or 64)
+        return SyntheticOcclusionDataset(
+            n, split, fold, channels, data.history, data.horizons, data.crop, data.seed
+        )
+    from loaders.dataset import OcclusionDataset
+
+    return OcclusionDataset(
+        source,
+        split=split,
+        fold=fold,
+        channels=channels,
+        history=data.history,
+        horizons=data.horizons,
+        crop=data.crop,
+        seed=data.seed,
+    )
+
+
+def dataset_name(source: str) -> str:
+    """Name for tables: the manifest's dataset (info.json), else the folder name."""
+    if is_synthetic(source):
+        return "synthetic"
+    path = Path(source)
+    try:
+        info = json.loads((path / "info.json").read_text())
+        name = info.get("dataset")
+    except (OSError, ValueError):
+        name = None
+    return str(name or path.name)
+
+
+def source_digest(source: str) -> str:
+    """Identity of a source's content, for caches: the manifest's info.json bytes."""
+    if is_synthetic(source):
+        blob = str(source).encode()
+    else:
+        path = Path(source)
+        try:
+            blob = (path / "info.json").read_bytes()
+        except OSError:
+            blob = str(path.resolve()).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def sample_folds(dataset: Dataset) -> np.ndarray:
+    """(len,) fold of every sample of ``dataset``."""
+    folds = getattr(dataset, "folds", None)
+    if folds is not None:
+        return np.asarray(folds)
+    return np.asarray(dataset.index.fold)[np.asarray(dataset.rows)]
+
+
+def history_dt(dataset: Dataset) -> float:
+    """Seconds between consecutive history frames."""
+    dt = getattr(dataset, "history_dt", None)
+    return float(dt) if dt is not None else 1.0 / float(dataset.fps)
+
+
+def collate(samples: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """Stack a list of sample dicts (what the default collate does, without its overhead)."""
+    return {k: torch.stack([s[k] for s in samples]) for k in samples[0]}

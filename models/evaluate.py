@@ -1,0 +1,297 @@
+"""Cross-validation of every variant and baseline, as in the paper's section 6.1.
+
+``hmpo eval --manifests data/manifests/demo --config demo --out runs/eval``: for
+each dataset and each fold of ``eval.folds`` it trains every variant of
+``eval.variants`` on the other folds (or resumes / reuses the run under
+``runs/train/<config>/<dataset>/<variant>/fold<k>``), predicts the fold's
+samples, and runs the baselines on the same samples. Predictions of all folds
+are pooled per model and summarised (:func:`models.metrics.summarize`); the
+report (:mod:`models.report`) writes the tables, the error-vs-time plots and
+``results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hmpo.skeletons import JointSet, get_joint_set
+from models.baselines import BASELINES, SkeletonTree, predict_baseline
+from models.batches import CachedBatches, dataset_batches, pose_priors, to_device
+from models.config import Config, load_config, parse_overrides
+from models.data import dataset_name, make_dataset
+from models.features import SampleStore
+from models.losses import joint_valid_mask
+from models.metrics import error_distance, occluded_frames, summarize
+from models.network import HMPONet
+from models.report import accuracy_table, claims, claims_text, error_table, write_report
+from models.train import (
+    DEFAULT_CACHE,
+    build_encoder,
+    default_out,
+    load_trained,
+    pick_device,
+    train_run,
+)
+from models.variants import VARIANTS, get_variant
+
+
+def _joint_set(name: str) -> JointSet:
+    from models.synthetic import SYNTHETIC_JOINTS
+
+    return SYNTHETIC_JOINTS if name == SYNTHETIC_JOINTS.name else get_joint_set(name)
+
+
+def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np.ndarray]:
+    """Per sample over ``batches``: d_err per horizon (m), predicted class, index, and the
+    occlusion head's hits / known joints (degree of occlusion > 0.5 against hidden)."""
+    model.eval().to(device)
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("err", "pred", "index", "hit", "known")}
+    with torch.no_grad():
+        for b in batches:
+            b = to_device(b, device)
+            out = model(b)
+            valid = joint_valid_mask(b)
+            parts["err"].append(error_distance(out["joints"], b["future_joints"], valid).cpu())
+            parts["pred"].append(out["action_logits"].argmax(-1).cpu())
+            parts["index"].append(b["index"].cpu())
+            known = b["visibility"] >= 0
+            hit = (out["occlusion"] > 0.5) == (b["visibility"] == 0)
+            parts["hit"].append((hit & known).sum((1, 2)).cpu())
+            parts["known"].append(known.sum((1, 2)).cpu())
+    cat = {k: torch.cat(v).numpy() for k, v in parts.items()}
+    return {
+        "err": cat["err"],
+        "pred_action": cat["pred"],
+        "index": cat["index"],
+        "occlusion_hits": cat["hit"],
+        "occlusion_known": cat["known"],
+    }
+
+
+class _Pool:
+    """Validation results of one model, accumulated over folds."""
+
+    def __init__(self) -> None:
+        self.parts: dict[str, list[np.ndarray]] = {}
+
+    def add(self, **arrays: np.ndarray) -> None:
+        for k, v in arrays.items():
+            self.parts.setdefault(k, []).append(np.asarray(v))
+
+    def get(self, key: str) -> np.ndarray | None:
+        return np.concatenate(self.parts[key]) if key in self.parts else None
+
+
+def evaluate_dataset(
+    source: str,
+    config: Config,
+    train_root: str | os.PathLike | None,
+    device: torch.device,
+    cache_dir: str | os.PathLike,
+    log=print,
+) -> dict:
+    """Results of every model on one dataset (pooled over ``config.eval.folds``)."""
+    name = dataset_name(source)
+    variants = [get_variant(v) for v in config.eval.variants]
+    cached = not config.backbone.is_trainable() and config.backbone.cache_features
+    channels = sorted({c for v in variants for c in v.image_channels}) if cached else []
+    encoders = {c: build_encoder(config, c) for c in channels}
+    t0 = time.perf_counter()
+    store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
+    timing = {"features_s": time.perf_counter() - t0, "baselines_s": 0.0, "train_s": 0.0}
+    tree = SkeletonTree.from_joint_set(_joint_set(store.joint_set))
+    horizons = config.data.horizons
+    pools = {m: _Pool() for m in list(config.eval.baselines) + [v.name for v in variants]}
+    training: dict[str, list[dict]] = {v.name: [] for v in variants}
+    for fold in config.eval.folds:
+        val_idx, train_idx = store.indices("val", fold), store.indices("train", fold)
+        if len(val_idx) == 0 or len(train_idx) == 0:
+            raise ValueError(f"{name}: fold {fold} has no validation or no training samples")
+        meta = store.batch(val_idx, ())
+        occluded = occluded_frames(meta["skeleton_visible"], meta["augmented"]).numpy()
+        valid = joint_valid_mask(meta)
+        common = {
+            "occluded": occluded,
+            "fold": np.full(len(val_idx), fold),
+            "action": meta["action"].numpy(),
+        }
+        mean_pose, mean_future = pose_priors(CachedBatches(store, train_idx, (), 1024))
+        t1 = time.perf_counter()
+        for b in config.eval.baselines:
+            pred = predict_baseline(
+                b,
+                meta,
+                horizons,
+                store.history_dt,
+                tree,
+                mean_pose.double(),
+                config.ekf,
+                mean_future,
+            )
+            err = error_distance(pred, meta["future_joints"], valid).numpy()
+            pools[b].add(err=err, **common)
+        timing["baselines_s"] += time.perf_counter() - t1
+        for v in variants:
+            run_dir = (
+                Path(train_root) / config.name / name / v.name / f"fold{fold}"
+                if train_root is not None
+                else default_out(config, source, v.name, fold)
+            )
+            t2 = time.perf_counter()
+            summary = train_run(
+                source, config, v.name, fold, run_dir, str(device), cache_dir, log=log, store=store
+            )
+            timing["train_s"] += time.perf_counter() - t2
+            training[v.name].append(
+                {k: summary.get(k) for k in ("epochs", "train_samples_per_s", "peak_rss_mb", "out")}
+            )
+            model = load_trained(run_dir, config, v.name)
+            if cached:
+                batches = CachedBatches(store, val_idx, v.image_channels, config.eval.batch_size)
+            else:
+                ds = make_dataset(
+                    source, "val", fold, v.image_channels + ("skeleton",), config.data
+                )
+                batches = dataset_batches(ds, config.eval.batch_size, config.data.num_workers)
+            out = predict_model(model, batches, device)
+            if not np.array_equal(out["index"], meta["index"].numpy()):
+                raise RuntimeError(f"{name} fold {fold}: {v.name} predicted other samples")
+            pools[v.name].add(
+                err=out["err"],
+                pred_action=out["pred_action"],
+                occlusion_hits=out["occlusion_hits"],
+                occlusion_known=out["occlusion_known"],
+                **common,
+            )
+    models = {}
+    for m, pool in pools.items():
+        is_net = m in VARIANTS
+        s = summarize(
+            pool.get("err"),
+            pool.get("occluded"),
+            pool.get("fold"),
+            horizons,
+            pool.get("pred_action") if is_net else None,
+            pool.get("action") if is_net else None,
+        )
+        s["label"] = VARIANTS[m].label if is_net else BASELINES[m]
+        s["kind"] = "network" if is_net else "baseline"
+        if is_net:
+            s["training"] = training[m]
+            hits, known = pool.get("occlusion_hits"), pool.get("occlusion_known")
+            s["occlusion_joint_accuracy"] = (
+                float(100.0 * hits.sum() / known.sum()) if known.sum() else None
+            )
+        models[m] = s
+    return {
+        "source": str(source),
+        "n_samples": len(store),
+        "classes": store.classes,
+        "joint_set": store.joint_set,
+        "history_dt_s": store.history_dt,
+        "timing": timing,
+        "models": models,
+    }
+
+
+def evaluate(
+    sources: list[str],
+    config: Config,
+    out_dir: str | os.PathLike = "runs/eval",
+    train_root: str | os.PathLike | None = None,
+    device: str = "auto",
+    cache_dir: str | os.PathLike = DEFAULT_CACHE,
+    log=print,
+) -> dict:
+    """Cross-validate on every source, write the report into ``out_dir``, return the results."""
+    dev = pick_device(device)
+    if config.train.threads:
+        torch.set_num_threads(int(config.train.threads))
+    folds = list(config.eval.folds)
+    protocol = (
+        "5-fold cross-validation (the paper's protocol)"
+        if folds == list(range(5))
+        else (f"folds {folds} of 5 only (fewer than the paper's 5-fold protocol)")
+    )
+    log(f"eval: config {config.name}: {protocol}")
+    results = {
+        "config": config.name,
+        "config_values": config.to_dict(),
+        "protocol": protocol,
+        "folds": folds,
+        "horizons_s": list(config.data.horizons),
+        "backbone": _backbone_note(config),
+        "units": {"err_cm": "cm", "accuracy": "percent of labelled frames"},
+        "definitions": {
+            "d_err": "mean over joints with ground truth of ||predicted - true|| (cm)",
+            "err_cm_3s_std": "standard deviation over validation samples (all folds pooled)",
+            "err_cm_3s_fold_std": "standard deviation of the per-fold means",
+            "accuracy_std": "standard deviation over folds",
+            "occluded": "augmented frame whose current skeleton has >= 1 joint hidden by the robot",
+        },
+        "datasets": {},
+    }
+    for source in sources:
+        name = dataset_name(source)
+        results["datasets"][name] = evaluate_dataset(
+            source, config, train_root, dev, cache_dir, log
+        )
+    results["claims"] = claims(results)
+    paths = write_report(results, out_dir)
+    log(f"\neval: {protocol}; backbone: {results['backbone']}")
+    log(error_table(results))
+    log("")
+    log(accuracy_table(results))
+    log("")
+    log(claims_text(results))
+    log("eval: wrote " + ", ".join(str(p) for p in paths.values()))
+    return results
+
+
+def _backbone_note(config: Config) -> str:
+    b = config.backbone
+    origin = f"torchvision weights from {b.weights}" if b.weights else "random initialisation"
+    mode = "trained end to end" if b.is_trainable() else "frozen (features cached)"
+    return f"ResNet-18 width {b.width}, {b.features}-d features, {origin}, {mode}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hmpo eval", description=__doc__.split("\n\n")[0])
+    p.add_argument("--manifests", nargs="+", default=["data/manifests/demo"],
+                   help="one manifest folder per dataset (or synthetic:N)")  # fmt: skip
+    p.add_argument("--config", default="default")
+    p.add_argument("--out", default="runs/eval")
+    p.add_argument("--train-root", default=None, help="where runs live (default runs/train)")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--cache-dir", default=str(DEFAULT_CACHE))
+    p.add_argument("--folds", type=int, nargs="+", default=None, help="override eval.folds")
+    p.add_argument("--variants", nargs="+", default=None, help="override eval.variants")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``hmpo eval``."""
+    args = build_parser().parse_args(argv)
+    overrides = parse_overrides(args.set)
+    if args.folds is not None:
+        overrides["eval.folds"] = args.folds
+    if args.variants is not None:
+        overrides["eval.variants"] = args.variants
+    config = load_config(args.config, overrides)
+    results = evaluate(
+        args.manifests, config, args.out, args.train_root, args.device, args.cache_dir
+    )
+    del results
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,204 @@
+"""Cached features of frozen backbones, shared by every variant, fold and epoch.
+
+With frozen backbones an image channel's features do not depend on the
+variant or the fold, so :class:`SampleStore` renders every sample of a source
+once (split ``"all"``), runs each requested channel's frozen encoder on it, and
+keeps the (N, H, F) features together with the non-image fields of every
+sample (skeleton history, targets, flags). Training and evaluation then never
+render again: a variant is trained on ``features_<channel>`` tensors.
+
+Files live in ``cache_dir`` as ``<name>-<key>-meta.pt`` and
+``<name>-<key>-<channel>.pt``; ``key`` hashes the source (its info.json), the
+data configuration and, per channel, the encoder's weights, so a change of
+any of them recomputes. Files are written atomically and read with
+``weights_only=True``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from models.config import Config
+from models.data import collate, dataset_name, history_dt, make_dataset, sample_folds, source_digest
+from models.network import ImageEncoder
+
+META_KEYS = (
+    "skeleton",
+    "skeleton_visible",
+    "history_pad",
+    "future_joints",
+    "future_joints_valid",
+    "future_pad",
+    "action",
+    "action_original",
+    "confidence",
+    "visibility",
+    "augmented",
+    "index",
+)
+
+
+def available_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def encoder_digest(encoder: ImageEncoder) -> str:
+    h = hashlib.sha256(encoder.channel.encode())
+    for name, tensor in sorted(encoder.state_dict().items()):
+        h.update(name.encode())
+        h.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def _atomic_save(obj, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+class SampleStore:
+    """All samples of one source: non-image fields and frozen features per image channel."""
+
+    def __init__(
+        self,
+        meta: dict[str, torch.Tensor],
+        features: dict[str, torch.Tensor],
+        info: dict,
+    ) -> None:
+        self.meta = meta
+        self.features = features
+        self.info = info
+        self.folds = np.asarray(info["folds"])
+        self.classes = list(info["classes"])
+        self.n_joints = int(info["n_joints"])
+        self.history_dt = float(info["history_dt"])
+        self.joint_set = str(info["joint_set"])
+
+    def __len__(self) -> int:
+        return len(self.folds)
+
+    def indices(self, split: str, fold: int) -> np.ndarray:
+        if split == "all":
+            return np.arange(len(self))
+        keep = self.folds == fold if split == "val" else self.folds != fold
+        return np.flatnonzero(keep)
+
+    def batch(self, idx: np.ndarray | torch.Tensor, channels: Sequence[str]) -> dict:
+        """The samples ``idx`` as one batch, with ``features_<c>`` for image channels ``c``."""
+        idx = torch.as_tensor(np.asarray(idx), dtype=torch.long)
+        out = {k: v[idx] for k, v in self.meta.items()}
+        for c in channels:
+            out[f"features_{c}"] = self.features[c][idx].float()
+        return out
+
+    # ----------------------------------------------------------------- building
+    @staticmethod
+    def _key(source: str, config: Config) -> str:
+        blob = f"{source_digest(source)}:{config.digest('data')}:{config.backbone.features}"
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    @classmethod
+    def load_or_build(
+        cls,
+        source: str,
+        config: Config,
+        encoders: dict[str, ImageEncoder],
+        cache_dir: str | os.PathLike,
+        device: torch.device | str = "cpu",
+        log=print,
+    ) -> SampleStore:
+        """Load what is cached for ``source``; render and encode the channels that are not."""
+        cache_dir = Path(cache_dir)
+        stem = f"{dataset_name(source)}-{cls._key(source, config)}"
+        meta_path = cache_dir / f"{stem}-meta.pt"
+        paths = {c: cache_dir / f"{stem}-{c}-{encoder_digest(e)}.pt" for c, e in encoders.items()}
+        missing = [c for c, p in paths.items() if not p.is_file()]
+        if missing or not meta_path.is_file():
+            cls._build(
+                source, config, {c: encoders[c] for c in missing}, meta_path, paths, device, log
+            )
+        blob = torch.load(meta_path, map_location="cpu", weights_only=True)
+        features = {
+            c: torch.load(p, map_location="cpu", weights_only=True)["features"]
+            for c, p in paths.items()
+        }
+        return cls(blob["meta"], features, blob["info"])
+
+    @staticmethod
+    def _build(source, config, encoders, meta_path, paths, device, log) -> None:
+        channels = tuple(encoders) + ("skeleton",)
+        ds = make_dataset(source, "all", 0, channels, config.data)
+        loader = DataLoader(
+            ds,
+            batch_size=config.backbone.extract_batch_size,
+            shuffle=False,
+            num_workers=config.data.num_workers,
+            collate_fn=collate,
+        )
+        meta: dict[str, list[torch.Tensor]] = {k: [] for k in META_KEYS}
+        feats: dict[str, list[torch.Tensor]] = {c: [] for c in encoders}
+        for enc in encoders.values():
+            enc.to(device).eval()
+        start = time.perf_counter()
+        what = ", ".join(encoders) or "no image channel"
+        log(f"features: {dataset_name(source)}: {len(ds)} samples, {what}")
+        threads = torch.get_num_threads()
+        if config.data.num_workers > 0:
+            # The workers render on the other cores; more encoder threads than free cores
+            # make OpenMP spin against them (10x slower on 2 cores).
+            free = available_cpus() - config.data.num_workers
+            torch.set_num_threads(max(1, min(threads, free)))
+        try:
+            SampleStore._encode_all(
+                loader, encoders, device, meta, feats, log, len(ds), start, config
+            )
+        finally:
+            torch.set_num_threads(threads)
+        SampleStore._write(ds, source, meta, feats, meta_path, paths)
+
+    @staticmethod
+    def _encode_all(loader, encoders, device, meta, feats, log, n, start, config) -> None:
+        done = 0
+        with torch.no_grad():
+            for batch in loader:
+                for k in META_KEYS:
+                    meta[k].append(batch[k])
+                for c, enc in encoders.items():
+                    feats[c].append(enc(batch[c].to(device)).cpu())
+                done += len(batch["index"])
+                if done == n or done % (20 * config.backbone.extract_batch_size) == 0:
+                    rate = done / max(time.perf_counter() - start, 1e-9)
+                    log(f"features: {done}/{n} samples ({rate:.1f}/s)")
+
+    @staticmethod
+    def _write(ds, source, meta, feats, meta_path, paths) -> None:
+        info = {
+            "source": str(source),
+            "folds": sample_folds(ds).tolist(),
+            "classes": list(ds.classes),
+            "n_joints": int(ds.n_joints),
+            "history_dt": history_dt(ds),
+            "joint_set": ds.joint_set.name,
+        }
+        if not meta_path.is_file():
+            _atomic_save(
+                {"meta": {k: torch.cat(v) for k, v in meta.items()}, "info": info}, meta_path
+            )
+        for c, chunks in feats.items():
+            x = torch.cat(chunks)
+            # Half precision halves the cache; fall back where the features overflow it.
+            if x.abs().max() < 6e4:
+                x = x.half()
+            _atomic_save({"features": x}, paths[c])

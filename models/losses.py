@@ -1,0 +1,64 @@
+"""Training loss: the four heads of :class:`~models.network.HMPONet` against a batch.
+
+* joints: mean Euclidean distance over valid future joints (the paper's d_err,
+  in metres, so the loss optimises the reported metric directly);
+* action: cross entropy, ignoring unlabelled samples (``action == -1``);
+* occlusion: binary cross entropy of the degree of occlusion against
+  ``1 - visibility`` where visibility is known (not -1);
+* confidence: binary cross entropy against the sample's confidence value.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from models.config import LossConfig
+
+
+def joint_valid_mask(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """(B, K, J) joints with ground truth: valid, and the horizon inside the sequence."""
+    valid = batch["future_joints_valid"].bool()
+    if "future_pad" in batch:
+        valid = valid & ~batch["future_pad"].bool()[..., None]
+    return valid
+
+
+def joint_distance_loss(pred: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    valid = joint_valid_mask(batch)
+    # eps keeps the gradient finite where prediction and truth coincide.
+    dist = ((pred - batch["future_joints"].to(pred)).pow(2).sum(-1) + 1e-9).sqrt()
+    n = valid.sum()
+    return (dist * valid).sum() / n.clamp(min=1)
+
+
+def action_loss(logits: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    action = action.long()
+    if not (action >= 0).any():
+        return logits.sum() * 0.0
+    return F.cross_entropy(logits, action, ignore_index=-1)
+
+
+def occlusion_loss(logits: torch.Tensor, visibility: torch.Tensor) -> torch.Tensor:
+    known = visibility >= 0
+    if not known.any():
+        return logits.sum() * 0.0
+    target = 1.0 - visibility.to(logits).clamp(0.0, 1.0)
+    return F.binary_cross_entropy_with_logits(logits[known], target[known])
+
+
+def hmpo_loss(
+    out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], weights: LossConfig | None = None
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Weighted total and the parts (as floats, for logging)."""
+    w = weights or LossConfig()
+    parts = {
+        "joints": joint_distance_loss(out["joints"], batch),
+        "action": action_loss(out["action_logits"], batch["action"]),
+        "occlusion": occlusion_loss(out["occlusion_logits"], batch["visibility"]),
+        "confidence": F.binary_cross_entropy_with_logits(
+            out["confidence_logit"], batch["confidence"].to(out["confidence_logit"]).clamp(0, 1)
+        ),
+    }
+    total = sum(getattr(w, k) * v for k, v in parts.items())
+    return total, {k: float(v.detach()) for k, v in parts.items()}

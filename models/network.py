@@ -1,0 +1,203 @@
+"""The CNN + LSTM predictor of section 4.1, one class for all 8 input variants.
+
+Per history frame: a ResNet-18 feature vector (1,000-d) of each image channel
+the variant uses (colour, depth, occlusion colour, occlusion depth; one
+backbone each) and, for skeleton variants, the tracked skeleton vector
+(x, y, z per joint, hidden joints zeroed), concatenated into a fully connected
+layer of 1,000 and an LSTM. From the LSTM state at the current frame:
+
+* ``action_logits`` (B, C): every class of the dataset including ``occluded``;
+* ``joints`` (B, K, J, 3): future joint positions at the K horizons;
+* ``occlusion_logits`` (B, K, J): degree of occlusion per joint and horizon
+  (sigmoid 1 = hidden); its complement is the per-joint confidence;
+* ``confidence_logit`` (B,): the frame's confidence value.
+
+The joint and occlusion heads hold one independent linear map per horizon, so
+the outputs of different time points have no connections between them.
+
+Joints are predicted as offsets from a reference pose: for skeleton variants
+the last measured position of each joint (joints never seen in the history:
+the training mean pose moved onto the seen ones), so an untrained head is the
+zero-velocity baseline, plus a learned per-horizon pull ``w_k`` towards the
+training mean future pose (``ref_k = last + w_k (mean_k - last)``, ``w_k = 0``
+at initialisation: far horizons of fast motion can be closer to the mean than
+to the current pose); variants without the skeleton have no pose to start
+from and use the training mean future pose. The mean poses are buffers set
+from the training split by :meth:`HMPONet.set_pose_prior`.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from models.config import BackboneConfig, NetworkConfig
+from models.pose import fill_unseen, last_seen, observed_mask
+from models.resnet import ResNet18, load_torchvision_weights
+from models.variants import Variant
+
+_IMAGENET_MEAN = (0.485, 0.456, 0.406)
+_IMAGENET_STD = (0.229, 0.224, 0.225)
+# Depth in metres mapped to roughly unit range; the occlusion background (10 m)
+# stays distinguishable from the far wall.
+_DEPTH_CENTRE, _DEPTH_SCALE, _DEPTH_MAX = 3.0, 3.0, 10.0
+# The pull towards the mean pose is 6 numbers of order 1; Adam moves a parameter by about
+# the learning rate per step, so it is scaled to reach its value within a few epochs.
+_PULL_SCALE = 20.0
+
+
+class ImageEncoder(nn.Module):
+    """Normalisation for one image channel, then a ResNet-18 to a feature vector."""
+
+    def __init__(self, channel: str, width: int, features: int) -> None:
+        super().__init__()
+        self.channel = channel
+        self.is_depth = channel.endswith("depth")
+        self.backbone = ResNet18(width=width, num_classes=features)
+        self.register_buffer("mean", torch.tensor(_IMAGENET_MEAN).view(1, 3, 1, 1))
+        self.register_buffer("std", torch.tensor(_IMAGENET_STD).view(1, 3, 1, 1))
+
+    def preprocess(self, x: torch.Tensor) -> torch.Tensor:
+        if self.is_depth:
+            # One depth plane repeated into the three inputs an ImageNet backbone expects.
+            x = (x.clamp(0.0, _DEPTH_MAX) - _DEPTH_CENTRE) / _DEPTH_SCALE
+            return x.expand(-1, 3, -1, -1)
+        return (x - self.mean) / self.std
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, H, c, S, S) -> (B, H, F)."""
+        b, h = frames.shape[:2]
+        flat = frames.reshape(b * h, *frames.shape[2:]).float()
+        return self.backbone(self.preprocess(flat)).view(b, h, -1)
+
+
+class PerHorizonLinear(nn.Module):
+    """K independent linear maps from one input to K outputs (no weights shared across K)."""
+
+    def __init__(self, cin: int, k: int, cout: int, zero_init: bool = False) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(k, cin, cout))
+        self.bias = nn.Parameter(torch.zeros(k, cout))
+        if zero_init:
+            nn.init.zeros_(self.weight)
+        else:
+            nn.init.uniform_(self.weight, -(cin**-0.5), cin**-0.5)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, cin) -> (B, K, cout)."""
+        return torch.einsum("bi,kio->bko", x, self.weight) + self.bias
+
+
+class HMPONet(nn.Module):
+    """The section 4.1 network for one :class:`~models.variants.Variant`."""
+
+    def __init__(
+        self,
+        variant: Variant,
+        n_joints: int,
+        n_classes: int,
+        n_horizons: int = 6,
+        backbone: BackboneConfig | None = None,
+        network: NetworkConfig | None = None,
+    ) -> None:
+        super().__init__()
+        backbone = backbone or BackboneConfig()
+        network = network or NetworkConfig()
+        self.variant = variant
+        self.n_joints, self.n_classes, self.n_horizons = n_joints, n_classes, n_horizons
+        self.backbone_trainable = backbone.is_trainable()
+        self.encoders = nn.ModuleDict(
+            {c: ImageEncoder(c, backbone.width, backbone.features) for c in variant.image_channels}
+        )
+        for enc in self.encoders.values():
+            if backbone.weights:
+                load_torchvision_weights(enc.backbone, backbone.weights)
+            enc.requires_grad_(self.backbone_trainable)
+        n_feat = backbone.features
+        in_dim = n_feat * len(self.encoders) + (3 * n_joints if variant.uses_skeleton else 0)
+        # Standardisation of frozen features, fitted on the training split (identity otherwise).
+        self.register_buffer("feature_mean", torch.zeros(len(self.encoders), n_feat))
+        self.register_buffer("feature_std", torch.ones(len(self.encoders), n_feat))
+        self.register_buffer("mean_pose", torch.zeros(n_joints, 3))
+        self.register_buffer("mean_future", torch.zeros(n_horizons, n_joints, 3))
+        self.fc = nn.Sequential(
+            nn.Linear(in_dim, network.fc), nn.ReLU(inplace=True), nn.Dropout(network.dropout)
+        )
+        self.lstm = nn.LSTM(
+            network.fc,
+            network.lstm_hidden,
+            num_layers=network.lstm_layers,
+            batch_first=True,
+            dropout=network.dropout if network.lstm_layers > 1 else 0.0,
+        )
+        hid = network.lstm_hidden
+        self.dropout = nn.Dropout(network.dropout)
+        self.action_head = nn.Linear(hid, n_classes)
+        self.joint_head = PerHorizonLinear(hid, n_horizons, 3 * n_joints, zero_init=True)
+        # Only skeleton variants use it (an unused parameter would stall DDP).
+        self.prior_pull = nn.Parameter(torch.zeros(n_horizons)) if variant.uses_skeleton else None
+        self.occlusion_head = PerHorizonLinear(hid, n_horizons, n_joints)
+        self.confidence_head = nn.Linear(hid, 1)
+
+    def train(self, mode: bool = True) -> HMPONet:
+        super().train(mode)
+        if not self.backbone_trainable:
+            # Frozen backbones keep their BatchNorm statistics whatever the mode.
+            for enc in self.encoders.values():
+                enc.eval()
+        return self
+
+    def set_pose_prior(self, mean_pose: torch.Tensor, mean_future: torch.Tensor) -> None:
+        self.mean_pose.copy_(mean_pose)
+        self.mean_future.copy_(mean_future)
+
+    def set_feature_norm(self, channel: str, mean: torch.Tensor, std: torch.Tensor) -> None:
+        i = list(self.encoders).index(channel)
+        self.feature_mean[i].copy_(mean)
+        self.feature_std[i].copy_(std.clamp(min=1e-6))
+
+    def encode(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """(B, H, F) features per image channel, from cached ``features_<channel>`` if present."""
+        out = {}
+        for c, enc in self.encoders.items():
+            cached = batch.get(f"features_{c}")
+            out[c] = cached.float() if cached is not None else enc(batch[c])
+        return out
+
+    def reference(self, batch: dict[str, torch.Tensor], b: int) -> torch.Tensor:
+        """(B, K, J, 3) pose the joint head's offsets are added to."""
+        if not self.variant.uses_skeleton:
+            return self.mean_future.expand(b, -1, -1, -1)
+        skel = batch["skeleton"].float()
+        obs = observed_mask(skel, batch.get("skeleton_visible"), batch.get("history_pad"))
+        pos, seen = last_seen(skel, obs)
+        pos = fill_unseen(pos, seen, self.mean_pose)[:, None]
+        # A learned pull towards the mean future pose per horizon (0 at initialisation).
+        pull = _PULL_SCALE * self.prior_pull.view(1, -1, 1, 1)
+        return pos + pull * (self.mean_future[None] - pos)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        feats = self.encode(batch)
+        parts = [
+            (feats[c] - self.feature_mean[i]) / self.feature_std[i]
+            for i, c in enumerate(self.encoders)
+        ]
+        if self.variant.uses_skeleton:
+            skel = batch["skeleton"].float()
+            parts.append(skel.flatten(2))
+        x = torch.cat(parts, dim=-1)
+        pad = batch.get("history_pad")
+        if pad is not None:
+            x = x * (~pad.bool())[..., None]
+        seq, _ = self.lstm(self.fc(x))
+        state = self.dropout(seq[:, -1])
+        b = state.shape[0]
+        offsets = self.joint_head(state).view(b, self.n_horizons, self.n_joints, 3)
+        occlusion_logits = self.occlusion_head(state)
+        return {
+            "action_logits": self.action_head(state),
+            "joints": self.reference(batch, b) + offsets,
+            "occlusion_logits": occlusion_logits,
+            "occlusion": torch.sigmoid(occlusion_logits),
+            "confidence_logit": self.confidence_head(state).squeeze(-1),
+        }

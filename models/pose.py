@@ -1,0 +1,60 @@
+"""Operations on tracked skeleton histories shared by the network and the baselines.
+
+A history is ``skeleton`` (B, H, J, 3) with hidden or missing joints zeroed,
+``visible`` (B, H, J) and ``history_pad`` (B, H) (frames before the sequence
+start). The last frame is the current one.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def observed_mask(
+    skeleton: torch.Tensor, visible: torch.Tensor | None, history_pad: torch.Tensor | None
+) -> torch.Tensor:
+    """(B, H, J) true where a joint was measured: visible, not padding, not zeroed."""
+    mask = skeleton.abs().sum(-1) > 0
+    if visible is not None:
+        mask = mask & visible.bool()
+    if history_pad is not None:
+        mask = mask & ~history_pad.bool()[..., None]
+    return mask
+
+
+def last_seen(skeleton: torch.Tensor, observed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Most recent measured position of each joint and whether it was ever measured.
+
+    Returns ``position`` (B, J, 3) (zero where never seen) and ``seen`` (B, J).
+    """
+    h = skeleton.shape[1]
+    steps = torch.arange(h, device=skeleton.device).view(1, h, 1)
+    # The latest observed step per joint; -1 where none.
+    latest = torch.where(observed, steps, torch.full_like(steps, -1)).amax(dim=1)
+    seen = latest >= 0
+    idx = latest.clamp(min=0)[:, None, :, None].expand(-1, 1, -1, 3)
+    position = skeleton.gather(1, idx).squeeze(1) * seen[..., None]
+    return position, seen
+
+
+def fill_unseen(
+    position: torch.Tensor, seen: torch.Tensor, mean_pose: torch.Tensor | None
+) -> torch.Tensor:
+    """Give joints never seen a position: the mean pose, moved onto the seen joints.
+
+    The mean pose (J, 3) is translated so that its seen joints' centroid lands on
+    the measured centroid; with nothing seen it is used as is. Without a mean
+    pose unseen joints go to the measured centroid.
+    """
+    w = seen.to(position.dtype)[..., None]
+    n = w.sum(1).clamp(min=1.0)
+    centroid = (position * w).sum(1) / n  # (B, 3)
+    if mean_pose is None:
+        shape = torch.zeros_like(position)
+        shape_centroid = torch.zeros_like(centroid)
+    else:
+        shape = mean_pose.to(position).expand_as(position)
+        shape_centroid = (shape * w).sum(1) / n
+    any_seen = seen.any(1, keepdim=True)[..., None]
+    placed = torch.where(any_seen, shape - shape_centroid[:, None] + centroid[:, None], shape)
+    return torch.where(seen[..., None], position, placed)

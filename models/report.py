@@ -1,0 +1,250 @@
+"""The evaluation report: Table I and II lookalikes, error-vs-time plots, results.json,
+and the check of the paper's claims against the numbers obtained.
+
+Files written into the output folder:
+
+* ``table_error.md``: d_err at 3 s, mean (std) in cm, per model and dataset, for all,
+  occluded and visible frames (Table I);
+* ``table_accuracy.md``: action accuracy (%) per variant and dataset, all / occluded /
+  visible frames, std over folds (Table II), and how often the per-joint degree of
+  occlusion (> 0.5) matches the joint being hidden;
+* ``error_vs_time_<dataset>.png``: d_err against prediction time 0.5-3 s for every
+  model and baseline, occluded and visible frames side by side (the paper's figure);
+* ``claims.md`` and ``results.json`` (every number; schema in the README).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from models.metrics import relative_reduction
+
+# The paper's numbers for the claims (Occlusion MoCap, Table I; Watch-n-Patch, Table II).
+PAPER = {"hmpo_vs_ekf_pct": 38.0, "hmpo_vs_baseline_pct": 50.0}
+
+
+def _fmt(mean: float | None, std: float | None = None, digits: int = 1) -> str:
+    if mean is None:
+        return "-"
+    return f"{mean:.{digits}f}" + (f" ({std:.{digits}f})" if std is not None else "")
+
+
+def error_table(results: dict) -> str:
+    names = list(results["datasets"])
+    head = ["Error distance at 3 s (cm)"]
+    for n in names:
+        head += [f"{n}: all", f"{n}: occluded", f"{n}: visible"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = _model_order(results)
+    for m in order:
+        row, label = [], None
+        for n in names:
+            s = results["datasets"][n]["models"].get(m)
+            if s is None:
+                row += ["-", "-", "-"]
+                continue
+            label = s["label"]
+            for suffix in ("", "_occluded", "_visible"):
+                row.append(_fmt(s[f"err_cm_3s_mean{suffix}"], s[f"err_cm_3s_std{suffix}"]))
+        lines.append("| " + " | ".join([label or m] + row) + " |")
+    return "\n".join(lines)
+
+
+def accuracy_table(results: dict) -> str:
+    names = list(results["datasets"])
+    head = ["Accuracy (%)"]
+    for n in names:
+        head += [f"{n}: all", f"{n}: occluded", f"{n}: visible", f"{n}: joint occlusion head"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for m in _model_order(results):
+        row, label, is_net = [], None, False
+        for n in names:
+            s = results["datasets"][n]["models"].get(m)
+            if s is None or s["kind"] != "network":
+                row += ["-", "-", "-", "-"]
+                continue
+            label, is_net = s["label"], True
+            row += [
+                _fmt(s["accuracy"], s["accuracy_std"]),
+                _fmt(s["accuracy_occluded"]),
+                _fmt(s["accuracy_visible"]),
+                _fmt(s.get("occlusion_joint_accuracy")),
+            ]
+        if is_net:
+            lines.append("| " + " | ".join([label or m] + row) + " |")
+    return "\n".join(lines)
+
+
+def _model_order(results: dict) -> list[str]:
+    order: list[str] = []
+    for d in results["datasets"].values():
+        base = [m for m, s in d["models"].items() if s["kind"] == "baseline"]
+        nets = [m for m, s in d["models"].items() if s["kind"] == "network"]
+        for m in base + nets:
+            if m not in order:
+                order.append(m)
+    return order
+
+
+def claims(results: dict) -> dict:
+    """Per dataset: does HMPO cut the 3 s error against tracking + EKF (paper: 38%) and the
+    baseline network (paper: 50%), and raise accuracy on occluded frames over the baseline?"""
+    out = {}
+    for name, d in results["datasets"].items():
+        m = d["models"]
+        hmpo, ekf, base = m.get("hmpo"), m.get("ekf"), m.get("baseline")
+        entry: dict = {}
+        for key, other, paper in (
+            ("hmpo_vs_ekf", ekf, PAPER["hmpo_vs_ekf_pct"]),
+            ("hmpo_vs_baseline", base, PAPER["hmpo_vs_baseline_pct"]),
+        ):
+            if hmpo is None or other is None:
+                continue
+            for suffix in ("", "_occluded"):
+                red = relative_reduction(
+                    hmpo[f"err_cm_3s_mean{suffix}"], other[f"err_cm_3s_mean{suffix}"]
+                )
+                entry[f"{key}_reduction_pct{suffix}"] = red
+            per_fold = [
+                relative_reduction(a, b)
+                for a, b in zip(hmpo["err_cm_3s_by_fold"], other["err_cm_3s_by_fold"], strict=True)
+            ]
+            entry[f"{key}_reduction_pct_by_fold"] = per_fold
+            entry[f"{key}_reduction_pct_by_horizon"] = [
+                relative_reduction(a, b)
+                for a, b in zip(hmpo["err_cm_by_horizon"], other["err_cm_by_horizon"], strict=True)
+            ]
+            red = entry[f"{key}_reduction_pct"]
+            entry[f"{key}_paper_pct"] = paper
+            entry[f"{key}_holds"] = red is not None and red > 0
+            entry[f"{key}_reaches_paper"] = red is not None and red >= paper
+        if hmpo is not None and base is not None:
+            a, b = hmpo["accuracy_occluded"], base["accuracy_occluded"]
+            entry["accuracy_occluded_hmpo"] = a
+            entry["accuracy_occluded_baseline"] = b
+            entry["accuracy_occluded_gain_pp"] = None if a is None or b is None else a - b
+            entry["accuracy_occluded_holds"] = a is not None and b is not None and a > b
+            gains = [
+                None if x is None or y is None else x - y
+                for x, y in zip(
+                    hmpo["accuracy_occluded_by_fold"],
+                    base["accuracy_occluded_by_fold"],
+                    strict=True,
+                )
+            ]
+            entry["accuracy_occluded_gain_pp_by_fold"] = gains
+            entry["accuracy_occluded_folds_better"] = sum(g is not None and g > 0 for g in gains)
+        out[name] = entry
+    return out
+
+
+def claims_text(results: dict) -> str:
+    lines = []
+    for name, c in results["claims"].items():
+        lines.append(f"## {name}")
+        for key, what in (("hmpo_vs_ekf", "tracking + EKF"), ("hmpo_vs_baseline", "the baseline")):
+            if f"{key}_reduction_pct" not in c:
+                continue
+            red, occ = c[f"{key}_reduction_pct"], c[f"{key}_reduction_pct_occluded"]
+            verdict = "holds" if c[f"{key}_holds"] else "does NOT hold"
+            folds = ", ".join(_fmt(r, digits=0) for r in c[f"{key}_reduction_pct_by_fold"])
+            by_h = ", ".join(
+                f"{h:g} s {_fmt(r, digits=0)}%"
+                for h, r in zip(
+                    results["horizons_s"], c[f"{key}_reduction_pct_by_horizon"], strict=True
+                )
+            )
+            reached = "reached" if c[f"{key}_reaches_paper"] else "not reached"
+            lines.append(
+                f"- HMPO vs {what}: 3 s error reduced by {_fmt(red)}% (occluded frames "
+                f"{_fmt(occ)}%; per fold {folds}); paper {c[f'{key}_paper_pct']:.0f}%: "
+                f"direction {verdict}, size {reached}. By horizon: {by_h}"
+            )
+        if "accuracy_occluded_gain_pp" in c:
+            verdict = "holds" if c["accuracy_occluded_holds"] else "does NOT hold"
+            gains = c["accuracy_occluded_gain_pp_by_fold"]
+            folds = ", ".join(_fmt(g) for g in gains)
+            lines.append(
+                f"- action accuracy on occluded frames: HMPO {_fmt(c['accuracy_occluded_hmpo'])}% vs "
+                f"baseline {_fmt(c['accuracy_occluded_baseline'])}% "
+                f"({_fmt(c['accuracy_occluded_gain_pp'])} pp; per fold {folds} pp, better in "
+                f"{c['accuracy_occluded_folds_better']} of {len(gains)} folds): {verdict}"
+            )
+    return "\n".join(lines)
+
+
+def plot_error_vs_time(results: dict, name: str, path: str | os.PathLike) -> Path:
+    """d_err against prediction time, occluded and visible frames side by side (log scale:
+    extrapolating baselines can be several times worse than the networks)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    d = results["datasets"][name]
+    horizons = results["horizons_s"]
+    order = [m for m in _model_order(results) if m in d["models"]]
+    colours = plt.get_cmap("tab20")
+    any_model = d["models"][order[0]]
+    n_occ = any_model["n_occluded"]
+    counts = {"_occluded": n_occ, "_visible": any_model["n_samples"] - n_occ}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
+    for ax, suffix, title in (
+        (axes[0], "_occluded", "occluded frames"),
+        (axes[1], "_visible", "visible frames"),
+    ):
+        for i, m in enumerate(order):
+            s = d["models"][m]
+            ys = [float("nan") if y is None else y for y in s[f"err_cm_by_horizon{suffix}"]]
+            baseline = s["kind"] == "baseline"
+            ax.plot(
+                horizons,
+                ys,
+                "--" if baseline else "-",
+                marker="s" if baseline else "o",
+                ms=3,
+                lw=2.4 if m in ("hmpo", "ekf", "baseline") else 1.2,
+                color=colours(i % 20),
+                label=s["label"],
+            )
+        ax.set_title(f"{name}: {title} (n={counts[suffix]})")
+        ax.set_xlabel("prediction time (s)")
+        ax.set_yscale("log")
+        ax.yaxis.set_major_locator(FixedLocator([10, 20, 30, 50, 75, 100, 150, 200, 300, 500]))
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("error distance d_err (cm, log scale)")
+    axes[1].legend(fontsize=7, loc="upper left", ncol=2)
+    fig.suptitle(f"{results['config']}: {results['protocol']}; {results['backbone']}", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
+    """Write every table, plot and ``results.json`` into ``out_dir``; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    header = (
+        f"Config `{results['config']}`, {results['protocol']}. Backbone: {results['backbone']}.\n\n"
+    )
+    paths["table_error"] = out / "table_error.md"
+    paths["table_error"].write_text(header + error_table(results) + "\n")
+    paths["table_accuracy"] = out / "table_accuracy.md"
+    paths["table_accuracy"].write_text(header + accuracy_table(results) + "\n")
+    paths["claims"] = out / "claims.md"
+    paths["claims"].write_text(header + claims_text(results) + "\n")
+    for name in results["datasets"]:
+        paths[f"plot_{name}"] = plot_error_vs_time(results, name, out / f"error_vs_time_{name}.png")
+    paths["results"] = out / "results.json"
+    tmp = paths["results"].with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(results, indent=1))
+    os.replace(tmp, paths["results"])
+    return paths

@@ -1,0 +1,76 @@
+"""The models on the real OcclusionDataset: a tiny demo dataset augmented by the real pipeline,
+feature cache, training, resume and one fold of cross-validation end to end."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from hmpo.demo.build import build_demo_dataset
+from models.config import load_config
+from models.evaluate import evaluate
+from models.features import SampleStore
+from models.train import build_encoder, train_run
+from pipeline.runner import run_job
+from pipeline.spec import JobSpec
+
+
+@pytest.fixture(scope="module")
+def manifests(tmp_path_factory):
+    base = tmp_path_factory.mktemp("models_dataset")
+    root = build_demo_dataset(
+        base / "demo", n_sequences=3, seconds=4.0, fps=5.0, scale=0.25, workers=1, progress=False
+    )
+    out = base / "manifests"
+    assert run_job(JobSpec("demo", str(root), str(out)), executor="serial").ok
+    return str(out)
+
+
+def _quiet(*_args) -> None:
+    pass
+
+
+def test_feature_cache_matches_the_dataset(manifests, tmp_path):
+    config = load_config("tiny", {"data.history": 2})
+    encoders = {c: build_encoder(config, c) for c in ("colour", "occlusion_depth")}
+    store = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", _quiet)
+    from loaders.dataset import OcclusionDataset
+
+    ds = OcclusionDataset(manifests, split="all", history=2, crop=config.data.crop)
+    assert len(store) == len(ds) and store.classes == ds.classes
+    assert store.n_joints == 25 and store.history_dt == pytest.approx(0.2)
+    i = len(ds) // 2 + 1
+    sample = ds[i]
+    assert torch.equal(store.meta["skeleton"][i], sample["skeleton"])
+    assert torch.equal(store.meta["future_joints"][i], sample["future_joints"])
+    with torch.no_grad():
+        expected = encoders["occlusion_depth"](sample["occlusion_depth"][None])[0]
+    torch.testing.assert_close(
+        store.features["occlusion_depth"][i].float(), expected, atol=1e-2, rtol=1e-2
+    )
+    # A second call reads the files instead of rendering again.
+    again = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", _quiet)
+    assert torch.equal(again.features["colour"], store.features["colour"])
+
+
+def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
+    config = load_config(
+        "tiny",
+        {"train.epochs": 2, "eval.folds": [0], "eval.variants": ["baseline", "hmpo"]},
+    )
+    run = tmp_path / "train" / "tiny" / "demo" / "hmpo" / "fold0"
+    first = train_run(manifests, config, "hmpo", 0, run, "cpu", tmp_path / "cache",
+                      stop_after=1, log=_quiet)  # fmt: skip
+    assert first["epochs"] == 1 and first["cached_features"]
+    results = evaluate(
+        [manifests], config, tmp_path / "eval", tmp_path / "train", "cpu", tmp_path / "cache",
+        log=_quiet,
+    )  # fmt: skip
+    models = results["datasets"]["demo"]["models"]
+    assert models["hmpo"]["training"][0]["epochs"] == 2  # resumed, not restarted
+    for name in ("ekf", "constant_velocity", "zero_velocity", "training_mean", "baseline", "hmpo"):
+        assert models[name]["err_cm_3s_mean"] > 0, name
+    saved = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert saved["datasets"]["demo"]["models"]["hmpo"]["accuracy"] is not None

@@ -1,0 +1,82 @@
+"""Metrics and losses against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from models.losses import action_loss, joint_distance_loss, occlusion_loss
+from models.metrics import (
+    accuracy,
+    error_distance,
+    occluded_frames,
+    relative_reduction,
+    summarize,
+)
+
+
+def test_error_distance_by_hand():
+    pred = torch.zeros(1, 2, 3, 3)
+    truth = torch.zeros(1, 2, 3, 3)
+    truth[0, 0, 0] = torch.tensor([3.0, 4.0, 0.0])  # 5
+    truth[0, 0, 1] = torch.tensor([0.0, 0.0, 1.0])  # 1
+    truth[0, 0, 2] = torch.tensor([100.0, 0.0, 0.0])  # invalid: ignored
+    valid = torch.tensor([[[True, True, False], [False, False, False]]])
+    err = error_distance(pred, truth, valid)
+    assert err[0, 0].item() == pytest.approx(3.0)  # (5 + 1) / 2
+    assert math.isnan(err[0, 1].item())  # no ground truth at that horizon
+
+
+def test_joint_loss_is_mean_distance_over_valid_joints():
+    pred = torch.zeros(1, 1, 2, 3)
+    batch = {
+        "future_joints": torch.tensor([[[[0.0, 3.0, 4.0], [1.0, 0.0, 0.0]]]]),
+        "future_joints_valid": torch.tensor([[[True, True]]]),
+        "future_pad": torch.tensor([[False]]),
+    }
+    assert joint_distance_loss(pred, batch).item() == pytest.approx(3.0, abs=1e-6)
+    batch["future_pad"] = torch.tensor([[True]])
+    assert joint_distance_loss(pred, batch).item() == 0.0
+
+
+def test_action_and_occlusion_losses_ignore_unknown_targets():
+    logits = torch.tensor([[0.0, 0.0], [5.0, -5.0]])
+    assert action_loss(logits, torch.tensor([0, -1])).item() == pytest.approx(math.log(2))
+    assert action_loss(logits, torch.tensor([-1, -1])).item() == 0.0
+    occ = torch.zeros(1, 1, 3)
+    vis = torch.tensor([[[1.0, 0.0, -1.0]]])
+    assert occlusion_loss(occ, vis).item() == pytest.approx(math.log(2))
+
+
+def test_accuracy_and_occluded_frames():
+    assert accuracy(np.array([1, 2, 3, 0]), np.array([1, 0, -1, 0])) == pytest.approx(200 / 3)
+    assert accuracy(np.array([1]), np.array([-1])) is None
+    vis = torch.ones(3, 2, 4, dtype=torch.bool)
+    vis[0, -1, 1] = False  # augmented, a joint hidden now: occluded
+    vis[1, 0, 1] = False  # hidden only in the past: visible
+    vis[2, -1, 0] = False  # original frame with a lost joint: visible
+    aug = torch.tensor([True, True, False])
+    assert occluded_frames(vis, aug).tolist() == [True, False, False]
+
+
+def test_summarize_by_hand():
+    # 4 samples, 2 horizons (the last is 3 s), folds 0 and 1, sample 3 occluded.
+    err = np.array([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [np.nan, 1.0]])
+    occluded = np.array([False, False, False, True])
+    fold = np.array([0, 0, 1, 1])
+    s = summarize(err, occluded, fold, (1.5, 3.0), np.array([1, 1, 0, 2]), np.array([1, 0, 0, 2]))
+    assert s["err_cm_3s_mean"] == pytest.approx(55.0)
+    assert s["err_cm_3s_std"] == pytest.approx(np.std([20, 40, 60, 100], ddof=1))
+    assert s["err_cm_by_horizon"] == pytest.approx([30.0, 55.0])  # the NaN is left out
+    assert s["err_cm_3s_mean_occluded"] == pytest.approx(100.0)
+    assert s["err_cm_3s_mean_visible"] == pytest.approx(40.0)
+    assert s["err_cm_3s_by_fold"] == pytest.approx([30.0, 80.0])
+    assert s["accuracy"] == pytest.approx(75.0)
+    assert s["accuracy_by_fold"] == pytest.approx([50.0, 100.0])
+    assert s["accuracy_std"] == pytest.approx(np.std([50.0, 100.0], ddof=1))
+    assert s["accuracy_occluded"] == pytest.approx(100.0)
+    assert relative_reduction(31.8, 51.6) == pytest.approx(38.4, abs=0.1)
+    assert relative_reduction(1.0, None) is None

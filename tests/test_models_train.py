@@ -1,0 +1,116 @@
+"""Training: the loss decreases, resuming gives identical weights, torchrun DDP runs, and
+cross-validation writes every table, plot and number."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from models.checkpoint import CHECKPOINT, load_checkpoint
+from models.config import load_config
+from models.evaluate import evaluate
+from models.train import train_run
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCE = "synthetic:60"
+
+
+def _quiet(*_args) -> None:
+    pass
+
+
+def _run(tmp_path, name, config, **kw):
+    return train_run(
+        SOURCE, config, kw.pop("variant", "hmpo"), 0, tmp_path / name, "cpu",
+        tmp_path / "cache", log=_quiet, **kw,
+    )  # fmt: skip
+
+
+def test_loss_decreases_on_a_tiny_dataset(tmp_path):
+    config = load_config("tiny", {"train.epochs": 8})
+    summary = _run(tmp_path, "run", config)
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    assert len(history) == 8 and summary["cached_features"]
+    assert history[-1]["train_loss"] < 0.8 * history[0]["train_loss"]
+
+
+def test_loss_decreases_with_trainable_backbones(tmp_path):
+    config = load_config(
+        "tiny",
+        {"train.epochs": 4, "backbone.trainable": True, "data.crop": 16, "train.lr": 0.005},
+    )
+    summary = _run(tmp_path, "run", config, variant="baseline")
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    assert not summary["cached_features"]
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+
+
+@pytest.mark.parametrize("trainable", [False, True])
+def test_resume_gives_identical_weights(tmp_path, trainable):
+    overrides = {"train.epochs": 3, "network.dropout": 0.3, "backbone.trainable": trainable}
+    if trainable:
+        overrides["data.crop"] = 16
+    config = load_config("tiny", overrides)
+    _run(tmp_path, "straight", config)
+    first = _run(tmp_path, "interrupted", config, stop_after=1)
+    assert first["epochs"] == 1
+    assert load_checkpoint(tmp_path / "interrupted" / CHECKPOINT)["epoch"] == 1
+    resumed = _run(tmp_path, "interrupted", config)
+    assert resumed["resumed"] and resumed["epochs"] == 3
+    a = load_checkpoint(tmp_path / "straight" / CHECKPOINT)
+    b = load_checkpoint(tmp_path / "interrupted" / CHECKPOINT)
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
+    assert a["optimizer"]["state"].keys() == b["optimizer"]["state"].keys()
+    for k, st in a["optimizer"]["state"].items():
+        assert torch.equal(st["exp_avg"], b["optimizer"]["state"][k]["exp_avg"])
+    # A finished run is not trained again; another config cannot reuse its folder.
+    assert _run(tmp_path, "straight", config)["resumed"]
+    with pytest.raises(ValueError, match="another run"):
+        _run(tmp_path, "straight", load_config("tiny", {"train.lr": 0.1}))
+
+
+@pytest.mark.parametrize("variant", ["baseline", "hmpo"])
+def test_torchrun_two_cpu_processes(tmp_path, variant):
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    cmd = [
+        sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+        "-m", "models.train", "--manifests", "synthetic:40", "--config", "tiny",
+        "--variant", variant, "--device", "cpu", "--out", str(tmp_path / "ddp"),
+        "--cache-dir", str(tmp_path / "cache"), "--set", "train.epochs=2",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "2 process(es)" in proc.stdout
+    ckpt = load_checkpoint(tmp_path / "ddp" / CHECKPOINT)
+    assert ckpt["epoch"] == 2
+    assert all(torch.isfinite(v).all() for v in ckpt["model"].values() if v.is_floating_point())
+
+
+def test_cross_validation_writes_tables_plots_and_results(tmp_path):
+    config = load_config("tiny", {"train.epochs": 2})
+    out = tmp_path / "eval"
+    results = evaluate(
+        ["synthetic:60"], config, out, tmp_path / "train", "cpu", tmp_path / "cache", log=_quiet
+    )
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["folds"] == [0, 1] and "fewer than" in saved["protocol"]
+    models = saved["datasets"]["synthetic"]["models"]
+    assert set(models) == set(config.eval.variants) | set(config.eval.baselines)
+    for name, m in models.items():
+        for key in ("err_cm_3s_mean", "err_cm_3s_std", "err_cm_by_horizon", "accuracy"):
+            assert key in m, (name, key)
+        assert len(m["err_cm_by_horizon"]) == 6
+        assert (m["accuracy"] is None) == (m["kind"] == "baseline")
+    # Constant velocity is exact on visible synthetic frames (uniform motion).
+    assert models["constant_velocity"]["err_cm_3s_mean_visible"] < 1e-3  # float32 input
+    assert (out / "error_vs_time_synthetic.png").stat().st_size > 10_000
+    assert "HMPO" in (out / "table_error.md").read_text()
+    assert "Accuracy" in (out / "table_accuracy.md").read_text()
+    assert "hmpo_vs_ekf_reduction_pct" in results["claims"]["synthetic"]
