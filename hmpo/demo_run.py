@@ -4,8 +4,10 @@ The chain so far: build the demo dataset (skipped when already built with the
 same parameters), read every sequence back through the real Watch-n-Patch
 reader and print what it sees, then augment it with the virtual Fetch into
 Parquet manifests (skipped per sequence when up to date) and draw a contact
-sheet of augmented frames. Later issues add training, evaluation and the
-closed-loop planner to this chain.
+sheet of augmented frames, then train and evaluate every predictor variant
+and baseline with the CPU-sized ``demo`` config (5 folds; features of the
+frozen, randomly initialised backbones cached). The closed-loop planner
+evaluation joins this chain with its issue.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from hmpo.demo.build import main as build_main
     from loaders.inspect import main as inspect_main
+    from models.cli import eval_main
     from pipeline.cli import main as augment_main
 
     steps = [
@@ -37,10 +40,17 @@ def main(argv: list[str] | None = None) -> int:
                 "--contact-sheet", str(args.runs / "augmented_frames.png"),
             ],
         ),
+        (
+            eval_main,
+            ["--manifests", str(args.manifests), "--config", "demo", "--out", str(args.runs / "eval")],
+        ),
     ]  # fmt: skip
     for step, step_argv in steps:
         code = step(step_argv)
         if code:
             return code
-    print(f"demo: manifests in {args.manifests}, contact sheet in {args.runs}/augmented_frames.png")
+    print(
+        f"demo: manifests in {args.manifests}, contact sheet {args.runs}/augmented_frames.png, "
+        f"tables and plots in {args.runs}/eval"
+    )
     return 0
