@@ -28,8 +28,6 @@ Run as a script to print the table and write ``runs/bench/augment.json``::
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import tempfile
 import time
@@ -175,17 +173,9 @@ def run(png_frames: int = 60, workers: tuple[int, ...] = (1, 2)) -> dict:
 
 
 def main() -> int:
-    from bench.run import OUT_DIR, _environment, format_table
+    from bench.run import run_group
 
-    figures = run()
-    figures["environment"] = _environment()
-    OUT_DIR.mkdir(parents=True, exist_ok=True)
-    target = OUT_DIR / "augment.json"
-    temporary = target.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(figures, indent=2, sort_keys=True) + "\n")
-    os.replace(temporary, target)
-    print(format_table("augment", figures))
-    print(f"wrote {target}")
+    run_group("augment")
     return 0
 
 

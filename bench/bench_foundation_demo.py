@@ -36,16 +36,9 @@ def run(n_sequences: int = 10, seconds: float = 60.0, workers: int = 2) -> dict:
 
 
 def main() -> int:
-    figures = run()
-    width = max(len(k) for k in figures)
-    print(f"{'figure':<{width}}  value")
-    print("-" * (width + 14))
-    for key, value in figures.items():
-        print(
-            f"{key:<{width}}  {value:,.3f}"
-            if isinstance(value, float)
-            else f"{key:<{width}}  {value:,}"
-        )
+    from bench.run import print_figures
+
+    print_figures("foundation: demo dataset build", run())
     return 0
 
 

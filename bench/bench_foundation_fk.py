@@ -42,12 +42,9 @@ def run(batch: int = BATCH, repeats: int = 7, calls: int = 30) -> dict:
 
 
 def main() -> int:
-    figures = run()
-    width = max(len(k) for k in figures)
-    print(f"{'figure':<{width}}  value")
-    print("-" * (width + 14))
-    for key, value in figures.items():
-        print(f"{key:<{width}}  {value:,.3f}")
+    from bench.run import print_figures
+
+    print_figures("foundation: forward kinematics", run())
     return 0
 
 

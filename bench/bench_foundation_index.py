@@ -145,17 +145,12 @@ def run(
     return result
 
 
-def main() -> None:
-    result = run()
-    width = max(len(k) for k in result)
-    print(f"{'metric':<{width}}  value")
-    for key, value in result.items():
-        print(
-            f"{key:<{width}}  {value:,.0f}"
-            if "per_s" in key or "frames" in key
-            else f"{key:<{width}}  {value:.4f}"
-        )
+def main() -> int:
+    from bench.run import print_figures
+
+    print_figures("foundation: reader indexing", run())
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

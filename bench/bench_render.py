@@ -307,12 +307,9 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
 
 
 def main() -> int:
-    figures = run()
-    width = max(len(k) for k in figures)
-    print(f"{'figure':<{width}}  value")
-    print("-" * (width + 14))
-    for key, value in figures.items():
-        print(f"{key:<{width}}  {value:,.3f}")
+    from bench.run import print_figures
+
+    print_figures("render", run())
     return 0
 
 

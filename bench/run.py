@@ -58,6 +58,11 @@ def format_table(group: str, figures: dict) -> str:
     return "\n".join(lines)
 
 
+def print_figures(title: str, figures: dict) -> None:
+    """What a benchmark script prints when run on its own (no JSON: groups write that)."""
+    print(format_table(title, figures))
+
+
 def run_group(group: str) -> dict:
     figures: dict = {}
     for module_name in GROUPS[group]:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib
+import json
 import sys
 
 # subcommand -> ("module:function", help). Functions take the remaining argv
@@ -16,6 +18,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("models.cli:eval_main", "5-fold evaluation: tables, error-vs-horizon plot, JSON"),
     "preview": ("renderers.preview:main", "PNG contact sheet of frames rendered with the robot"),
 }
+
+
+def key_value(text: str) -> tuple[str, object]:
+    """argparse type for ``KEY=VALUE`` options; the value is JSON when it parses as JSON."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
 
 
 def _usage() -> str:

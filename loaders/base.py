@@ -38,18 +38,24 @@ class DatasetReader(abc.ABC):
         if not self.root.is_dir():
             raise DatasetFormatError(self.root, "dataset root is not a directory")
 
-    @property
-    @abc.abstractmethod
-    def colour_camera(self) -> PinholeCamera: ...
+    # Each reader's __init__ sets these: its dataset's defaults, or the cameras a dataset
+    # folder declares in hmpo_cameras.json (the demo's reduced resolution).
+    _colour: PinholeCamera
+    _depth: PinholeCamera
+    _depth_to_colour: np.ndarray = np.zeros(3)
 
     @property
-    @abc.abstractmethod
-    def depth_camera(self) -> PinholeCamera: ...
+    def colour_camera(self) -> PinholeCamera:
+        return self._colour
+
+    @property
+    def depth_camera(self) -> PinholeCamera:
+        return self._depth
 
     @property
     def depth_to_colour(self) -> np.ndarray:
         """Translation (m) from the depth optical frame to the colour optical frame."""
-        return np.zeros(3)
+        return np.array(self._depth_to_colour, dtype=np.float64)
 
     @abc.abstractmethod
     def sequence_names(self) -> list[str]:

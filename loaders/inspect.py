@@ -13,6 +13,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from hmpo.cli import key_value
 from loaders.base import get_reader, reader_names
 from loaders.sequence import Sequence
 
@@ -135,16 +136,6 @@ def format_inspection(report: dict) -> str:
     return "\n".join(lines)
 
 
-def _param(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
-
-
 def main(argv: list[str] | None = None) -> int:
     """``hmpo inspect --dataset NAME --root DIR [--json] [--param KEY=VALUE ...]``."""
     parser = argparse.ArgumentParser(prog="hmpo inspect", description=__doc__.splitlines()[0])
@@ -154,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--param",
         action="append",
-        type=_param,
+        type=key_value,
         default=[],
         metavar="KEY=VALUE",
         help="reader parameter, e.g. fps=6 or x_right=false (JSON values)",

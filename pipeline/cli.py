@@ -12,10 +12,10 @@ product holds the others), 2 for bad arguments or an unusable dataset.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 
+from hmpo.cli import key_value
 from loaders import DatasetFormatError, reader_names
 from pipeline.executors import EXECUTORS
 from pipeline.motion import MotionParams
@@ -23,16 +23,6 @@ from pipeline.registry import STAGE_ORDER
 from pipeline.runner import JobLocked, run_job
 from pipeline.spec import JobSpec, OcclusionParams
 from pipeline.summary import format_report
-
-
-def _reader_param(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action-table", default=None, help="JSON table of hand/whole-body actions")
     p.add_argument("--occlusion-width", type=int, default=None,
                    help="render occlusion in a camera at most this wide (default: full size)")  # fmt: skip
-    p.add_argument("--reader-param", action="append", type=_reader_param, default=[],
+    p.add_argument("--reader-param", action="append", type=key_value, default=[],
                    metavar="KEY=VALUE", help="reader parameter (JSON value), repeatable")  # fmt: skip
     p.add_argument("--sequences", nargs="+", default=None, help="only these sequences")
     p.add_argument("--until", choices=STAGE_ORDER, default="folds", help="last stage to run")

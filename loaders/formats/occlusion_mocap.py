@@ -124,14 +124,6 @@ class OcclusionMocapReader(DatasetReader):
             self.root, OCCLUSION_MOCAP_COLOUR, OCCLUSION_MOCAP_DEPTH
         )
 
-    @property
-    def colour_camera(self) -> PinholeCamera:
-        return self._colour
-
-    @property
-    def depth_camera(self) -> PinholeCamera:
-        return self._depth
-
     def sequence_names(self) -> list[str]:
         return sorted(
             d.name

@@ -97,20 +97,9 @@ class UTKinectReader(DatasetReader):
         self.strict_labels = strict_labels
         # Kept frames are at least two counts apart: 30 frames/s at the default clock.
         self.fps = 0.5 / self.seconds_per_count
+        self._depth_to_colour = KINECT_V1_DEPTH_TO_COLOUR
         self._colour, self._depth = read_cameras(self.root, UTKINECT_COLOUR, UTKINECT_DEPTH)
         self._blocks: dict[str, LabelBlock] | None = None
-
-    @property
-    def colour_camera(self) -> PinholeCamera:
-        return self._colour
-
-    @property
-    def depth_camera(self) -> PinholeCamera:
-        return self._depth
-
-    @property
-    def depth_to_colour(self) -> np.ndarray:
-        return KINECT_V1_DEPTH_TO_COLOUR.copy()
 
     def sequence_names(self) -> list[str]:
         names = list_names(self.root / "joints")

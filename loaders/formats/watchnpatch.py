@@ -99,21 +99,10 @@ class WatchNPatchReader(DatasetReader):
         self.x_right = x_right
         self.strict_labels = strict_labels
         self._scenes = sorted(scenes) if scenes is not None else None
+        self._depth_to_colour = KINECT_V2_DEPTH_TO_COLOUR
         self._colour, self._depth = read_cameras(self.root, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH)
         self._classnames: dict[str, list[str]] = {}
         self._labels_checked = False
-
-    @property
-    def colour_camera(self) -> PinholeCamera:
-        return self._colour
-
-    @property
-    def depth_camera(self) -> PinholeCamera:
-        return self._depth
-
-    @property
-    def depth_to_colour(self) -> np.ndarray:
-        return KINECT_V2_DEPTH_TO_COLOUR.copy()
 
     def _companion(self, scene: str, suffix: str) -> str | None:
         for base in _bases(scene):
