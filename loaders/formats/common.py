@@ -110,6 +110,14 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     shared_atomic_write_bytes(path, data, durable=False)
 
 
+def writable_frame_numbers(name: str, sequence) -> np.ndarray:
+    """The sequence's frame numbers as int64; writers refuse negative or non-increasing ones."""
+    frames = np.asarray(sequence.frame_numbers, dtype=np.int64)
+    if len(frames) and (frames[0] < 0 or np.any(np.diff(frames) <= 0)):
+        raise ValueError(f"{name}: frame numbers must be >= 0 and strictly increasing")
+    return frames
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 

@@ -37,6 +37,7 @@ from loaders.formats.common import (
     parse_number_lines,
     read_cameras,
     read_text,
+    writable_frame_numbers,
     write_cameras,
 )
 from loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
@@ -245,9 +246,7 @@ class OcclusionMocapWriter:
         colour_images: Iterable[np.ndarray] | None = None,
         depth_images: Iterable[np.ndarray] | None = None,
     ) -> None:
-        frames = np.asarray(sequence.frame_numbers, dtype=np.int64)
-        if len(frames) and (frames[0] < 0 or np.any(np.diff(frames) <= 0)):
-            raise ValueError(f"{name}: frame numbers must be >= 0 and strictly increasing")
+        frames = writable_frame_numbers(name, sequence)
         skeleton = np.asarray(sequence.skeleton, dtype=np.float64)
         missing = ~np.isfinite(skeleton).all(axis=2) | (
             np.asarray(sequence.tracking) == NOT_TRACKED

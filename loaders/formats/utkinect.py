@@ -36,6 +36,7 @@ from loaders.formats.common import (
     parse_number_lines,
     read_cameras,
     read_text,
+    writable_frame_numbers,
     write_cameras,
 )
 from loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
@@ -269,9 +270,7 @@ class UTKinectWriter:
         colour_images: Iterable[np.ndarray] | None = None,
         depth_images: Iterable[np.ndarray] | None = None,
     ) -> None:
-        frames = np.asarray(sequence.frame_numbers, dtype=np.int64)
-        if len(frames) and (frames[0] < 0 or np.any(np.diff(frames) <= 0)):
-            raise ValueError(f"{name}: frame numbers must be >= 0 and strictly increasing")
+        frames = writable_frame_numbers(name, sequence)
         if sequence.skeleton.shape[1:] != (KINECT_V1.n_joints, 3):
             raise ValueError(
                 f"{name}: expected a (T, 20, 3) skeleton, got {sequence.skeleton.shape}"
