@@ -15,6 +15,10 @@ CONFIG ?= $(if $(filter demo,$(DATASET)),demo,default)
 FOLD ?= 0
 VARIANT ?= hmpo
 DEVICE ?= auto
+TASKS ?= 16
+PLAN_SEED ?= 0
+PLAN_OUT ?= runs/plan_eval
+PLAN_ARGS ?=
 
 PY := $(VENV)/bin/python
 HMPO := $(VENV)/bin/hmpo
@@ -45,9 +49,8 @@ test: lint
 demo-data: venv
 	$(HMPO) demo-data --root $(DEMO_ROOT) --workers $(WORKERS)
 
-# The demo end to end on the embedded default dataset. For now: build it and
-# read it back through the Watch-n-Patch reader; later issues add augment,
-# train, eval and plan-eval to this chain.
+# The demo end to end on the embedded default dataset: build, inspect, augment, train and
+# evaluate every predictor, closed-loop planning, and runs/demo/REPORT.md.
 demo: venv
 	$(HMPO) demo --root $(DEMO_ROOT) --workers $(WORKERS)
 
@@ -71,9 +74,11 @@ train: venv
 eval: venv
 	$(HMPO) eval --manifests $(MANIFESTS) --config $(CONFIG) --out runs/eval
 
-# Filled in by a later issue; until then it says so and fails.
+# Closed loop: every planner x predictor configuration on the same seeded tasks; trains
+# the predictors of the tasks' folds first when runs/train lacks them.
 plan-eval: venv
-	@echo "make $@: not built yet (see the open issues); nothing was run." >&2; exit 2
+	$(HMPO) plan-eval --manifests $(MANIFESTS) --config $(CONFIG) --out $(PLAN_OUT) \
+		--tasks $(TASKS) --seed $(PLAN_SEED) --device $(DEVICE) $(PLAN_ARGS)
 
 clean:
 	rm -rf runs .pytest_cache .ruff_cache

@@ -16,6 +16,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "augment": ("pipeline.cli:main", "build an augmented dataset's manifests"),
     "train": ("models.cli:train_main", "train one predictor variant on one fold"),
     "eval": ("models.cli:eval_main", "5-fold evaluation: tables, error-vs-horizon plot, JSON"),
+    "plan-eval": (
+        "closedloop.cli:main",
+        "closed-loop planning with the learned predictors: table, JSON, figures",
+    ),
     "preview": ("renderers.preview:main", "PNG contact sheet of frames rendered with the robot"),
 }
 

@@ -6,8 +6,10 @@ reader and print what it sees, then augment it with the virtual Fetch into
 Parquet manifests (skipped per sequence when up to date) and draw a contact
 sheet of augmented frames, then train and evaluate every predictor variant
 and baseline with the CPU-sized ``demo`` config (5 folds; features of the
-frozen, randomly initialised backbones cached). The closed-loop planner
-evaluation joins this chain with its issue.
+frozen, randomly initialised backbones cached), then run the closed loop
+(planner + learned predictors, every configuration on the same seeded tasks)
+and write one report, ``REPORT.md``, that sets every table against the
+paper's numbers (:mod:`hmpo.demo_report`).
 """
 
 from __future__ import annotations
@@ -22,9 +24,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--manifests", type=Path, default=Path("data/manifests/demo"))
     parser.add_argument("--runs", type=Path, default=Path("runs/demo"))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--tasks", type=int, default=16, help="closed-loop tasks")
     args = parser.parse_args(argv)
 
+    from closedloop.cli import main as plan_eval_main
     from hmpo.demo.build import main as build_main
+    from hmpo.demo_report import write_demo_report
     from loaders.inspect import main as inspect_main
     from models.cli import eval_main
     from pipeline.cli import main as augment_main
@@ -44,13 +49,22 @@ def main(argv: list[str] | None = None) -> int:
             eval_main,
             ["--manifests", str(args.manifests), "--config", "demo", "--out", str(args.runs / "eval")],
         ),
+        (
+            plan_eval_main,
+            [
+                "--manifests", str(args.manifests), "--config", "demo",
+                "--out", str(args.runs / "plan_eval"), "--tasks", str(args.tasks),
+            ],
+        ),
     ]  # fmt: skip
     for step, step_argv in steps:
         code = step(step_argv)
         if code:
             return code
+    report = write_demo_report(args.runs)
     print(
         f"demo: manifests in {args.manifests}, contact sheet {args.runs}/augmented_frames.png, "
-        f"tables and plots in {args.runs}/eval"
+        f"predictor tables in {args.runs}/eval, closed loop in {args.runs}/plan_eval; "
+        f"report {report}"
     )
     return 0

@@ -188,7 +188,7 @@ class OcclusionDataset(Dataset):
         window, pad = self.window(row)
         sample: dict[str, torch.Tensor] = {}
         if self.image_channels:
-            sample.update(_image_tensors(self.window_images(row)))
+            sample.update(image_tensors(self.window_images(row)))
         if "skeleton" in self.channels:
             sample.update(self._skeleton(window))
         sample["history_pad"] = torch.from_numpy(pad.copy())
@@ -225,11 +225,14 @@ class OcclusionDataset(Dataset):
 
     def crop_for(self, row: int) -> CropPair:
         """The sample's colour and depth windows (jittered when ``crop_jitter`` > 0)."""
-        box = self.boxes[self.index.row_frame[row]]
         rng = None
         if self.crop_jitter > 0:
             rng = np.random.default_rng([self.seed, int(row), self.epoch])
-        box = jittered(box, rng, self.crop_jitter)
+        return self.crop_for_frame(int(self.index.row_frame[row]), rng)
+
+    def crop_for_frame(self, frame: int, rng: np.random.Generator | None = None) -> CropPair:
+        """The windows around the person of dataset frame ``frame`` (jittered with ``rng``)."""
+        box = jittered(self.boxes[frame], rng, self.crop_jitter)
         return crop_pair(
             box, self.crop, self.colour_camera, self.depth_camera, self.depth_to_colour
         )
@@ -289,22 +292,30 @@ class OcclusionDataset(Dataset):
     def render(self, row: int, crops: CropPair) -> dict[str, np.ndarray]:
         """The requested image channels of manifest row ``row`` in the windows ``crops``:
         (S, S, 3) uint8 colour images, (S, S) float32 depth images."""
-        state = self._process_state()
         frame = int(self.index.row_frame[row])
-        want = set(self.image_channels)
-        augmented = bool(self.index.augmented[row])
+        q = self.index.robot_q[row] if self.index.augmented[row] else None
+        return self.render_view(frame, q, crops)
+
+    def render_view(
+        self, frame: int, q: np.ndarray | None, crops: CropPair, channels=None
+    ) -> dict[str, np.ndarray]:
+        """Image channels of dataset frame ``frame`` (index into the manifest's frames) with
+        the robot at joint vector ``q`` (10,), any configuration (a closed-loop planner's,
+        not only the manifest's), or without the robot for ``q=None``."""
+        state = self._process_state()
+        want = set(self.image_channels if channels is None else channels)
         s = self.crop
         need_colour = "colour" in want
-        need_depth = "depth" in want or (augmented and need_colour)
+        need_depth = "depth" in want or (q is not None and need_colour)
         colour = self._raw(state, frame, "colour") if need_colour else None
         depth = self._raw(state, frame, "depth") if need_depth else None
-        if augmented:
+        if q is not None:
             if colour is None:
                 colour = _blank(state, "colour", self.colour_camera, np.uint8, 3)
             if depth is None:
                 depth = _blank(state, "depth", self.depth_camera, np.float32)
             out = self._renderer(state).render_frame(
-                self.index.robot_q[row],
+                q,
                 colour,
                 depth,
                 self.colour_camera,
@@ -399,6 +410,13 @@ class OcclusionDataset(Dataset):
                 cache.popitem(last=False)
         return image
 
+    def raw_frame(self, frame: int, kind: str) -> np.ndarray:
+        """The raw dataset image of frame ``frame``: ``kind`` "colour" (H, W, 3) uint8 or
+        "depth" (H, W) float32 metres (black / 0 where the frame has no image file)."""
+        if kind not in ("colour", "depth"):
+            raise ValueError(f"kind must be 'colour' or 'depth', not {kind!r}")
+        return self._raw(self._process_state(), int(frame), kind)
+
     # ---------------------------------------------------------------------- describing
     def sample_info(self, i: int) -> dict:
         """Sequence, frame index, frame number, timestamp and version of sample ``i``."""
@@ -442,7 +460,7 @@ def _to_size(depth: np.ndarray, size: int) -> np.ndarray:
     return cv2.resize(depth, (size, size), interpolation=cv2.INTER_NEAREST_EXACT)
 
 
-def _image_tensors(images: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+def image_tensors(images: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     # numpy, not torch, converts: torch's intra-op threads make this 20x slower on a busy host.
     out = {}
     for name, array in images.items():

@@ -80,6 +80,37 @@ class CheckResult:
         return not (self.static_collision or self.human_collision)
 
 
+def sample_distances(
+    model: ArmModel,
+    reference: np.ndarray,
+    q: np.ndarray,
+    obstacles: Boxes,
+    allowed: np.ndarray,
+    joints: np.ndarray | None,
+    bones: np.ndarray | None,
+    human_radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample of planning joints ``q`` (S, M): the smallest static distance lower bound
+    (S,) over arm boxes and ``obstacles`` (pairs masked by ``allowed``), and the smallest
+    exact distance (S,) between arm boxes and the capsules of ``bones`` over ``joints``
+    (S, J, 3) minus ``human_radius`` (inf without joints). Negative = penetration."""
+    poses = model.box_poses(np.atleast_2d(q), reference)
+    n = poses.centers.shape[0]
+    if joints is not None:
+        b = np.asarray(bones, dtype=np.intp)
+        j = np.asarray(joints, dtype=np.float64)
+        seg = np.ascontiguousarray(np.stack([j[:, b[:, 0]], j[:, b[:, 1]]], axis=2))
+    else:
+        seg = np.zeros((n, 0, 2, 3))
+    ds = np.empty(n)
+    dh = np.full(n, np.inf)
+    _min_distances(
+        poses.centers, poses.rotations, model.box_half, obstacles.centers,
+        obstacles.rotations, obstacles.half_extents, allowed, seg, float(human_radius), ds, dh,
+    )  # fmt: skip
+    return ds, dh
+
+
 def check_trajectory(
     model: ArmModel,
     reference: np.ndarray,
@@ -102,19 +133,10 @@ def check_trajectory(
 
     def distances(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q, _ = trajectory.at(t)
-        poses = model.box_poses(q, reference)
-        if human is not None:
-            j = human.at(t)
-            seg = np.ascontiguousarray(np.stack([j[:, bones[:, 0]], j[:, bones[:, 1]]], axis=2))
-        else:
-            seg = np.zeros((len(t), 0, 2, 3))
-        ds = np.empty(len(t))
-        dh = np.full(len(t), np.inf)
-        _min_distances(
-            poses.centers, poses.rotations, model.box_half, obstacles.centers,
-            obstacles.rotations, obstacles.half_extents, allowed, seg, float(human_radius), ds, dh,
-        )  # fmt: skip
-        return ds, dh
+        joints = human.at(t) if human is not None else None
+        return sample_distances(
+            model, reference, q, obstacles, allowed, joints, bones, human_radius
+        )
 
     def robot_speed(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
         # Max over the trajectory segments overlapping [ta, tb] of the point-speed bound.

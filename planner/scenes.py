@@ -325,7 +325,7 @@ def make_scene(
             for _ in range(10):
                 cand = _place_near_path(rng, model, ref, q_start, q_goal, duration, joints, ts, p)
                 human = HumanMotion(ts, cand, bones_t)
-                if _ends_clear(model, ref, q_start, q_goal, duration, human, p.end_clearance):
+                if ends_clear(model, ref, q_start, q_goal, duration, human, p.end_clearance):
                     placed = cand
                     break
             if placed is None:
@@ -342,7 +342,9 @@ def make_scene(
     raise RuntimeError(f"no valid scene for seed {seed} index {index}")
 
 
-def _ends_clear(model, ref, q_start, q_goal, duration, human: HumanMotion, clearance) -> bool:
+def ends_clear(model, ref, q_start, q_goal, duration, human: HumanMotion, clearance) -> bool:
+    """Whether the person keeps ``clearance`` beyond a 0.08 m body radius from the arm held at
+    the start during the first second and at the goal during the last one."""
     from .geometry import segment_box
 
     bones = np.asarray(human.bones)

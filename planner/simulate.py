@@ -2,7 +2,7 @@
 
 Every ``replan_period`` the loop asks a predictor for the human's next 3 s (6 points, 0.5 s
 apart) given what the head camera sees now (joints the arm hides are reported as not
-visible), replans, and finally certifies the executed trajectory against the *true* human.
+visible), replans (:func:`planner.loop.run_loop`), and finally certifies the executed trajectory against the *true* human.
 The predictor is a callable ``(t_now, hidden (J,) bool) -> HumanPrediction``; the default is
 the scene human's constant-velocity stand-in, and the closed-loop evaluation plugs in the
 learned one.
@@ -19,8 +19,9 @@ from .checks import CheckResult, check_trajectory
 from .config import PlannerConfig
 from .human import HumanPrediction
 from .kinematics import ArmModel
+from .loop import run_loop
 from .occlusion import hidden_joints
-from .optimizer import Planner, PlanResult, Replanner
+from .optimizer import PlanResult
 from .scenes import Scene
 from .trajectory import Trajectory
 
@@ -83,26 +84,17 @@ def run_episode(
         def predictor(t: float, hidden: np.ndarray) -> HumanPrediction:
             return scene.human.constant_velocity_prediction(t, visible=~hidden)
 
-    planner = Planner(model, scene.obstacles, scene.reference, config)
-    rp = Replanner(planner, scene.q_start, scene.q_goal, 0.0, scene.duration)
-    cam = planner.camera
+    cam = model.robot.camera_pose(scene.reference[None])[0, :3, 3]
 
-    def hidden_now(t: float, q: np.ndarray) -> np.ndarray:
-        poses = model.box_poses(q[None], scene.reference)
+    def perceive(t: float, executed: Trajectory) -> HumanPrediction:
+        q_now = executed.at(np.array([t]))[0]
+        poses = model.box_poses(q_now, scene.reference)
         joints = scene.human.at(np.array([t]))
-        return hidden_joints(poses.centers, poses.rotations, model.box_half, cam, joints)[0]
+        hidden = hidden_joints(poses.centers, poses.rotations, model.box_half, cam, joints)[0]
+        return predictor(t, hidden)
 
-    rp.initial(predictor(0.0, hidden_now(0.0, scene.q_start)))
-    if init is not None:
-        rp.trajectory = init
-    t = 0.0
-    while True:
-        q_now = rp.trajectory.at(np.array([t]))[0][0]
-        res = rp.replan(t, predictor(t, hidden_now(t, q_now)))
-        if res is None:
-            break
-        t += config.replan_period
-    traj = rp.trajectory
+    loop = run_loop(scene, model, config, perceive, init)
+    traj = loop.trajectory
     allowed = np.ones((len(model.box_half), len(scene.obstacles)), dtype=np.bool_)
     check = check_trajectory(
         model, scene.reference, traj, scene.obstacles, allowed, scene.human, human_radius,
@@ -114,4 +106,4 @@ def run_episode(
     )
     ts = np.linspace(0.0, scene.duration, int(scene.duration * 20) + 1)
     share = visible_share(model, scene.reference, traj.at(ts)[0], scene.human.at(ts))
-    return Episode(traj, rp.history, check, goal_err, share, ts)
+    return Episode(traj, loop.plans, check, goal_err, share, ts)

@@ -1,0 +1,63 @@
+"""``hmpo plan-eval``: the closed-loop comparison on one augmented dataset."""
+
+from __future__ import annotations
+
+import argparse
+
+from closedloop.configs import BY_NAME
+from hmpo.cli import key_value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hmpo plan-eval",
+        description="Closed-loop planning with learned predictors: every configuration on "
+        "the same seeded tasks; writes results.json, table.md, claims.md and figures.",
+    )
+    p.add_argument("--manifests", required=True, help="an augmented manifest folder")
+    p.add_argument("--config", default="demo", help="predictor config (models/configs)")
+    p.add_argument("--out", default="runs/plan_eval")
+    p.add_argument("--tasks", type=int, default=12, help="number of seeded tasks")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--configs",
+        default="",
+        help=f"comma-separated subset of: {', '.join(BY_NAME)} (default: all)",
+    )
+    p.add_argument("--folds", default="", help="comma-separated folds (default: the config's)")
+    p.add_argument(
+        "--candidates", type=int, default=8, help="draws per task; the closest to the person wins"
+    )
+    p.add_argument("--data-root", default=None, help="raw dataset (default: the manifest's)")
+    p.add_argument("--train-root", default=None, help="trained runs (default: runs/train)")
+    p.add_argument("--cache-dir", default=None, help="feature cache (default runs/cache/features)")
+    p.add_argument("--device", default="cpu", help="where missing predictors train")
+    p.add_argument(
+        "--set", dest="overrides", action="append", type=key_value, default=[],
+        metavar="KEY=VALUE", help="override a predictor config field, e.g. train.epochs=2",
+    )  # fmt: skip
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from closedloop.run import plan_eval
+
+    configs = [c for c in args.configs.split(",") if c] or None
+    folds = tuple(int(f) for f in args.folds.split(",") if f) or None
+    plan_eval(
+        args.manifests,
+        args.config,
+        args.out,
+        args.tasks,
+        args.seed,
+        configs,
+        folds,
+        args.candidates,
+        args.data_root,
+        args.train_root,
+        **({"cache_dir": args.cache_dir} if args.cache_dir else {}),
+        device=args.device,
+        overrides=dict(args.overrides),
+    )
+    return 0

@@ -1,0 +1,193 @@
+"""Closed-loop metrics, each a small function of arrays (tested against hand-computed cases),
+and :func:`episode_metrics`, which applies them to one executed task.
+
+Every distance is measured against the *true* (recorded) person, never the prediction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from closedloop.tasks import BODY_RADIUS, Task, straight_motion
+from planner.checks import check_trajectory, sample_distances
+from planner.human import HumanPrediction
+from planner.kinematics import ArmModel
+from planner.loop import LoopResult
+from planner.simulate import gripper_position
+from renderers import JointState
+
+# The gripper has arrived when it stays this close (m) to the goal position.
+GOAL_TOLERANCE = 0.02
+# Sampling step (s) of the separation and gripper curves.
+SAMPLE_DT = 0.02
+
+
+def path_length(points: np.ndarray) -> float:
+    """Length (m) of the polyline through ``points`` (S, 3)."""
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def detour_ratio(points: np.ndarray, reference: np.ndarray) -> float:
+    """Path length of ``points`` over that of ``reference`` (the same task's gripper path
+    when the arm moves straight in joint space: 1 = no detour)."""
+    ref = path_length(reference)
+    return path_length(points) / ref if ref > 1e-9 else float("nan")
+
+
+def time_to_goal(
+    times: np.ndarray, points: np.ndarray, goal: np.ndarray, tol: float = GOAL_TOLERANCE
+) -> float:
+    """First time after which every point stays within ``tol`` of ``goal`` (NaN if never)."""
+    far = np.linalg.norm(points - np.asarray(goal)[None], axis=1) > tol
+    if far[-1]:
+        return float("nan")
+    out = np.flatnonzero(far)
+    return float(times[0] if len(out) == 0 else times[out[-1] + 1])
+
+
+def latency(ms: np.ndarray) -> tuple[float, float]:
+    """Median and 95th percentile of per-cycle times (NaN when there are none)."""
+    ms = np.asarray(ms, dtype=np.float64)
+    if ms.size == 0:
+        return float("nan"), float("nan")
+    return float(np.median(ms)), float(np.percentile(ms, 95))
+
+
+def hidden_share(states: np.ndarray) -> np.ndarray:
+    """(F,) share of the joints in view that the robot hides, per frame of states (F, J)."""
+    states = np.asarray(states)
+    in_view = (states != JointState.OUTSIDE).sum(axis=1)
+    hidden = (states == JointState.OCCLUDED).sum(axis=1)
+    return np.where(in_view > 0, hidden / np.maximum(in_view, 1), 0.0)
+
+
+def truth_at(truth_times: np.ndarray, truth: np.ndarray, t: float, max_gap: float) -> np.ndarray:
+    """Recorded joints (J, 3) at time ``t``: linear between the two frames around it when
+    they are at most ``max_gap`` s apart, NaN for joints missing in either (or outside)."""
+    i = int(np.searchsorted(truth_times, t, side="right")) - 1
+    if i < 0 or i >= len(truth_times):
+        return np.full(truth.shape[1:], np.nan)
+    if i == len(truth_times) - 1 or abs(truth_times[i] - t) < 1e-9:
+        return truth[i] if abs(truth_times[i] - t) < 1e-9 else np.full(truth.shape[1:], np.nan)
+    gap = truth_times[i + 1] - truth_times[i]
+    if gap > max_gap:
+        return np.full(truth.shape[1:], np.nan)
+    w = (t - truth_times[i]) / gap
+    return (1.0 - w) * truth[i] + w * truth[i + 1]
+
+
+def prediction_errors(
+    predictions: list[HumanPrediction],
+    truth_times: np.ndarray,
+    truth: np.ndarray,
+    max_gap: float,
+) -> np.ndarray:
+    """(C, K) mean joint distance (m) between each cycle's prediction at its K horizons
+    (points 1..K of the prediction) and the recording at that time (:func:`truth_at`);
+    NaN where no recorded joint is known then."""
+    out = np.full((len(predictions), len(predictions[0].times) - 1), np.nan)
+    for c, p in enumerate(predictions):
+        for k, t in enumerate(p.times[1:]):
+            target = truth_at(truth_times, truth, float(t), max_gap)
+            ok = np.isfinite(target).all(axis=-1)
+            if ok.any():
+                out[c, k] = float(np.linalg.norm(p.joints[k + 1][ok] - target[ok], axis=-1).mean())
+    return out
+
+
+@dataclass
+class EpisodeCurves:
+    """Time series of one episode, for the plots."""
+
+    times: np.ndarray  # (S,) task time
+    separation: np.ndarray  # (S,) arm to true person (m), negative = penetration
+    gripper: np.ndarray  # (S, 3) base_link
+    frame_times: np.ndarray  # (F,) task time of the frames during the task
+    hidden: np.ndarray  # (F,) share of the person's joints in view the arm hides
+    frames: np.ndarray  # (F,) manifest frame index
+    q_full: np.ndarray  # (F, 10) the robot at each of those frames
+
+
+def episode_metrics(
+    task: Task,
+    loop: LoopResult,
+    model: ArmModel,
+    states_at,
+    max_gap: float,
+) -> tuple[dict, EpisodeCurves]:
+    """Metrics of one executed task. ``states_at(frame, q_full) -> (J,)`` gives the
+    renderer's joint states (the loop's camera, so cached renders are reused)."""
+    scene = task.scene
+    traj = loop.trajectory
+    n = int(round(scene.duration / SAMPLE_DT)) + 1
+    t = np.linspace(0.0, scene.duration, n)
+    q = traj.at(t)[0]
+    allowed = np.ones((len(model.box_half), len(scene.obstacles)), dtype=np.bool_)
+    _, sep = sample_distances(
+        model, scene.reference, q, scene.obstacles, allowed, scene.human.at(t),
+        scene.human.bones, BODY_RADIUS,
+    )  # fmt: skip
+    check = check_trajectory(
+        model, scene.reference, traj, scene.obstacles, allowed, scene.human, BODY_RADIUS,
+        0.0, scene.duration,
+    )  # fmt: skip
+    grip = gripper_position(model, scene.reference, q)
+    straight = straight_motion(scene, t)
+    during = (task.truth_times >= -1e-9) & (task.truth_times <= scene.duration + 1e-9)
+    frame_times = task.truth_times[during]
+    frames = task.frames[during]
+    q_frames = model.full(traj.at(frame_times)[0], scene.reference)
+    states = np.stack([states_at(int(f), qf) for f, qf in zip(frames, q_frames, strict=True)])
+    hidden = hidden_share(states)
+    err = prediction_errors(loop.predictions, task.truth_times, task.truth, max_gap)
+    replan = latency(loop.replan_ms)
+    perceive = latency(loop.perceive_ms)
+    conf_hidden, conf_seen = _confidence_split(loop, states_at, task, model)
+    metrics = {
+        "task": task.number,
+        "collision": bool(check.human_collision),
+        "static_collision": bool(check.static_collision),
+        "min_separation_m": float(min(sep.min(), check.min_human_distance)),
+        "time_to_goal_s": time_to_goal(t, grip, scene.goal_xyz),
+        "path_length_m": path_length(grip),
+        "detour": detour_ratio(grip, gripper_position(model, scene.reference, straight)),
+        "occluded_share": float(hidden.mean()),
+        "any_hidden_share": float((hidden > 0).mean()),
+        "pred_err_cm": float(100 * np.nanmean(err)) if np.isfinite(err).any() else float("nan"),
+        "pred_err_cm_by_horizon": [
+            float(100 * v) if np.isfinite(v) else None for v in _nanmean0(err)
+        ],
+        "replan_ms_median": replan[0],
+        "replan_ms_p95": replan[1],
+        "replan_ms": [float(v) for v in loop.replan_ms],
+        "perceive_ms_median": perceive[0],
+        "confidence_hidden": conf_hidden,
+        "confidence_seen": conf_seen,
+        "limits_ok": bool(check.limits_ok),
+        "goal_error_m": float(np.linalg.norm(grip[-1] - scene.goal_xyz)),
+        "cycles": len(loop.cycle_times),
+    }
+    curves = EpisodeCurves(t, sep, grip, frame_times, hidden, frames, q_frames)
+    return metrics, curves
+
+
+def _nanmean0(err: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        counts = np.isfinite(err).sum(axis=0)
+        return np.where(counts > 0, np.nansum(err, axis=0) / np.maximum(counts, 1), np.nan)
+
+
+def _confidence_split(loop: LoopResult, states_at, task: Task, model: ArmModel):
+    """Mean current-time confidence the predictor gave the joints the arm hid, and the rest."""
+    hid, seen = [], []
+    for t, p in zip(loop.cycle_times, loop.predictions, strict=True):
+        i = int(np.argmin(np.abs(task.truth_times - t)))
+        q = model.full(loop.trajectory.at(np.array([t]))[0], task.scene.reference)[0]
+        hidden = states_at(int(task.frames[i]), q) == JointState.OCCLUDED
+        c = p.confidence[1] if p.confidence is not None else np.ones(len(hidden))
+        hid += list(c[hidden])
+        seen += list(c[~hidden])
+    mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
+    return mean(hid), mean(seen)

@@ -1,0 +1,193 @@
+"""What the robot sees and predicts inside the loop.
+
+:class:`HeadCamera` is the head camera over one task: the dataset's frames with the arm
+drawn where the executed trajectory had it at each frame's time, per-joint occlusion states
+from the renderer (the same probe and parameters as the augmentation's occlusion stage),
+and the predictors' input window built exactly as :class:`loaders.dataset.OcclusionDataset`
+builds a sample (same crop, same channels, occluded joints zeroed in the skeleton).
+
+A :class:`Perception` is the loop's ``perceive(t, executed)``: it asks the camera for the
+window, runs one predictor (a trained :class:`~models.network.HMPONet` variant, a skeleton
+baseline such as the EKF, or the oracle) and hands the planner a
+:class:`~planner.human.HumanPrediction` in base_link: the current pose (joints seen now
+where they are, hidden ones at the predictor's first horizon) then one point per horizon,
+with per-joint confidences (the network's ``1 - occlusion``; baselines: 1 for a joint seen
+now, 0 for a hidden one).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from closedloop.tasks import Task
+from loaders.dataset import OcclusionDataset, image_tensors
+from pipeline.occlusion import OcclusionProbe
+from planner.human import HumanPrediction
+from planner.kinematics import ArmModel
+from planner.trajectory import Trajectory
+from renderers import JointState
+
+# Predictor: window batch (batch of one) -> joints (K, J, 3) colour optical frame, conf (K, J).
+Predict = Callable[[dict[str, torch.Tensor]], tuple[np.ndarray, np.ndarray]]
+
+
+def occlusion_probe(dataset: OcclusionDataset) -> OcclusionProbe:
+    """The augmentation's occlusion probe, with the parameters the manifest was made with."""
+    info = dataset.index.info
+    params = info.get("stages", {}).get("occlusion", {}).get("params", {}).get("occlusion", {})
+    return OcclusionProbe(
+        dataset.colour_camera,
+        radius=int(params.get("radius", 2)),
+        margin=float(params.get("margin", 0.05)),
+        max_width=params.get("max_width"),
+        camera_stream=dataset.camera_stream,
+        detail=str(params.get("detail", "fine")),
+    )
+
+
+class HeadCamera:
+    """The head camera over one task (see the module docstring)."""
+
+    def __init__(
+        self, dataset: OcclusionDataset, task: Task, model: ArmModel, probe: OcclusionProbe
+    ) -> None:
+        self.dataset, self.task, self.model, self.probe = dataset, task, model, probe
+        ix = dataset.index
+        s = ix.sequences.index(task.sequence)
+        self.start, self.stop = int(ix.sequence_start[s]), int(ix.sequence_stop[s])
+        self.times = ix.timestamp[self.start : self.stop] - task.t0
+        self.tolerance = 0.5 / dataset.fps
+        self._states: dict[tuple[int, bytes], np.ndarray] = {}
+
+    def frame_at(self, t: float) -> int:
+        """The sequence frame nearest task time ``t`` (clamped to the sequence)."""
+        i = int(np.clip(np.searchsorted(self.times, t), 1, len(self.times) - 1))
+        i -= int(t - self.times[i - 1] < self.times[i] - t)
+        return self.start + i
+
+    def robot_q(self, q_plan: np.ndarray) -> np.ndarray:
+        """The robot's full joint vector (10,) with the arm at ``q_plan``."""
+        return self.model.full(np.asarray(q_plan, dtype=np.float64), self.task.scene.reference)[0]
+
+    def joint_states(self, frame: int, q_full: np.ndarray) -> np.ndarray:
+        """(J,) renderer states of the recorded joints of ``frame`` with the robot at ``q_full``."""
+        key = (int(frame), np.asarray(q_full, dtype=np.float64).tobytes())
+        states = self._states.get(key)
+        if states is None:
+            skel = self.dataset.index.skeleton[frame].astype(np.float64)
+            states = self.probe.augmented(np.asarray(q_full)[None], skel[None])[0]
+            self._states[key] = states
+        return states
+
+    def window(
+        self, t: float, executed: Trajectory, channels: tuple[str, ...]
+    ) -> dict[str, torch.Tensor]:
+        """The predictors' input at task time ``t``, as a batch of one."""
+        ds = self.dataset
+        deltas = ds.delta_timestamps
+        frames = [self.frame_at(t + d) for d in deltas]
+        pad = np.array([t + d < self.times[0] - self.tolerance for d in deltas])
+        q_plan = executed.at(t + deltas)[0]
+        q_full = [self.robot_q(q) for q in q_plan]
+        crops = ds.crop_for_frame(frames[-1])
+        images: dict[str, list[np.ndarray]] = {c: [] for c in channels}
+        for f, q in zip(frames, q_full, strict=True):
+            view = ds.render_view(f, q, crops, channels=channels) if channels else {}
+            for c in channels:
+                images[c].append(view[c])
+        skeleton = ds.index.skeleton[frames].copy()
+        hidden = np.stack(
+            [
+                self.joint_states(f, q) == JointState.OCCLUDED
+                for f, q in zip(frames, q_full, strict=True)
+            ]
+        )
+        visible = np.isfinite(skeleton).all(axis=-1) & ~hidden
+        skeleton[~visible] = 0.0
+        batch = image_tensors({c: np.stack(v) for c, v in images.items()}) if channels else {}
+        batch["skeleton"] = torch.from_numpy(skeleton)
+        batch["skeleton_visible"] = torch.from_numpy(visible)
+        batch["history_pad"] = torch.from_numpy(pad)
+        return {k: v[None] for k, v in batch.items()}
+
+
+class Perception:
+    """``perceive(t, executed)`` for :func:`planner.loop.run_loop` from one predictor.
+
+    Every call's window visibility is kept in :attr:`seen` (cycle -> (J,) bool of the
+    current frame) for the evaluation's bookkeeping.
+    """
+
+    def __init__(
+        self,
+        camera: HeadCamera,
+        predict: Predict,
+        horizons: tuple[float, ...],
+        channels: tuple[str, ...] = (),
+    ) -> None:
+        self.camera, self.predict = camera, predict
+        self.horizons = np.asarray(horizons, dtype=np.float64)
+        self.channels = tuple(channels)
+        self.seen: list[np.ndarray] = []
+        cam = camera.task.scene.camera_pose
+        self._R, self._p = cam[:3, :3], cam[:3, 3]
+
+    def __call__(self, t: float, executed: Trajectory) -> HumanPrediction:
+        batch = self.camera.window(t, executed, self.channels)
+        joints, confidence = self.predict(batch)
+        now = batch["skeleton"][0, -1].numpy().astype(np.float64)
+        seen = batch["skeleton_visible"][0, -1].numpy()
+        self.seen.append(seen)
+        current = np.where(seen[:, None], now, joints[0])
+        all_joints = np.concatenate([current[None], joints]) @ self._R.T + self._p
+        conf_now = np.where(seen, 1.0, confidence[0])
+        conf = np.clip(np.concatenate([conf_now[None], confidence]), 0.0, 1.0)
+        times = t + np.concatenate([[0.0], self.horizons])
+        return HumanPrediction(times, all_joints, self.camera.task.scene.human.bones, conf)
+
+
+def network_predictor(net) -> Predict:
+    """A trained :class:`~models.network.HMPONet`: its joints and ``1 - occlusion``."""
+    net.eval()
+
+    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            out = net(batch)
+        joints = out["joints"][0].double().numpy()
+        return joints, 1.0 - out["occlusion"][0].double().numpy()
+
+    return predict
+
+
+def baseline_predictor(name: str, horizons, dt: float, tree, mean_pose, ekf=None) -> Predict:
+    """A skeleton baseline of :mod:`models.baselines` (``"ekf"``, ``"constant_velocity"``, ...);
+    confidence 1 for the joints seen now, 0 for the others."""
+    from models.baselines import predict_baseline
+
+    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+        b = {k: batch[k].double() if k == "skeleton" else batch[k] for k in batch}
+        joints = predict_baseline(name, b, horizons, dt, tree, mean_pose, ekf)[0]
+        seen = batch["skeleton_visible"][0, -1].numpy().astype(np.float64)
+        return joints.double().numpy(), np.repeat(seen[None], len(horizons), axis=0)
+
+    return predict
+
+
+class OraclePerception:
+    """The true future (confidence 1): what a perfect predictor would tell the planner."""
+
+    def __init__(self, camera: HeadCamera, horizons: tuple[float, ...]) -> None:
+        self.camera = camera
+        self.step = float(horizons[1] - horizons[0]) if len(horizons) > 1 else 0.5
+        self.horizon = float(horizons[-1])
+        self.seen: list[np.ndarray] = []
+
+    def __call__(self, t: float, executed: Trajectory) -> HumanPrediction:
+        cam = self.camera
+        frame = cam.frame_at(t)
+        q = cam.robot_q(executed.at(np.array([t]))[0][0])
+        self.seen.append(cam.joint_states(frame, q) != JointState.OCCLUDED)
+        return cam.task.scene.human.oracle_prediction(t, self.horizon, self.step)

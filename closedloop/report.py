@@ -1,0 +1,303 @@
+"""The closed-loop evaluation's outputs: ``results.json``, ``table.md``, ``claims.md`` and the
+figures (separation over time per task, occlusion share over time, prediction error along
+the executed trajectories, and one baseline/HMPO trajectory pair drawn over the head
+camera's frames).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from hmpo.atomic import atomic_write_json, atomic_write_text
+from renderers import JointState, RobotRenderer
+
+# Paper, section 6: HMPO vs tracking + EKF (51.6 -> 31.8 cm) and vs the baseline (64.0 cm).
+PAPER = {"hmpo_vs_ekf_pct": 38.0, "hmpo_vs_baseline_pct": 50.0}
+MAIN = ("baseline", "hmpo")
+
+
+def finite_or_none(value):
+    """``value`` with every NaN or infinite float replaced by None (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_or_none(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def _f(v, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}"
+
+
+def table(results: dict) -> str:
+    """The comparison as a markdown table, one row per configuration."""
+    head = (
+        "| configuration | planner | predictor | collision rate | min separation (m) | "
+        "time to goal (s) | path (m) | detour | occluded share | pred. error (cm) | "
+        "replan ms median / p95 |\n|---|---|---|---|---|---|---|---|---|---|---|"
+    )
+    rows = [head]
+    for name, s in results["configs"].items():
+        rows.append(
+            f"| {s['label']} (`{name}`) | {s['planner']} | {s['predictor']} | "
+            f"{_f(s['collision_rate'])} | {_f(s['min_separation_m'], 3)} | "
+            f"{_f(s['time_to_goal_s'])} | {_f(s['path_length_m'])} | {_f(s['detour'])} | "
+            f"{_f(s['occluded_share'], 3)} | {_f(s['pred_err_cm'], 1)} | "
+            f"{_f(s['replan_ms_median'], 1)} / {_f(s['replan_ms_p95'], 1)} |"
+        )
+    return "\n".join(rows)
+
+
+def reduction(a: float | None, b: float | None) -> float | None:
+    """Relative reduction (%) of ``a`` against ``b``."""
+    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return None
+    return 100.0 * (b - a) / b
+
+
+def claims(results: dict) -> dict:
+    """The paper's closed-loop claims measured on this run."""
+    c = results["configs"]
+    out: dict = {}
+    if "hmpo" in c and "baseline" in c:
+        h, b = c["hmpo"], c["baseline"]
+        out["pred_err_reduction_vs_baseline_pct"] = reduction(h["pred_err_cm"], b["pred_err_cm"])
+        out["collisions_baseline_vs_hmpo"] = [b["collision_rate"], h["collision_rate"]]
+        out["baseline_collides_more"] = b["collision_rate"] > h["collision_rate"]
+        out["occluded_share_baseline_vs_hmpo"] = [b["occluded_share"], h["occluded_share"]]
+        out["hmpo_sees_more"] = h["occluded_share"] < b["occluded_share"]
+        out["detour_baseline_vs_hmpo"] = [b["detour"], h["detour"]]
+    if "hmpo" in c and "baseline_planner_ekf" in c:
+        out["pred_err_reduction_vs_ekf_pct"] = reduction(
+            c["hmpo"]["pred_err_cm"], c["baseline_planner_ekf"]["pred_err_cm"]
+        )
+    if "hmpo" in c and "hmpo_no_occlusion_cost" in c:
+        out["occlusion_cost_pred_err_reduction_pct"] = reduction(
+            c["hmpo"]["pred_err_cm"], c["hmpo_no_occlusion_cost"]["pred_err_cm"]
+        )
+    return out
+
+
+def claims_text(results: dict) -> str:
+    k = results["claims"]
+    lines = []
+    if "pred_err_reduction_vs_ekf_pct" in k:
+        r = k["pred_err_reduction_vs_ekf_pct"]
+        lines.append(
+            f"- Prediction error along the executed motion, HMPO (aware planner) vs tracking + "
+            f"EKF (baseline planner): {_f(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%)"
+            f": {'holds' if r is not None and r > 0 else 'does NOT hold'}."
+        )
+    if "pred_err_reduction_vs_baseline_pct" in k:
+        r = k["pred_err_reduction_vs_baseline_pct"]
+        lines.append(
+            f"- Same, HMPO vs the baseline predictor with the baseline planner: {_f(r, 1)}% "
+            f"lower (paper: {PAPER['hmpo_vs_baseline_pct']:.0f}%): "
+            f"{'holds' if r is not None and r > 0 else 'does NOT hold'}."
+        )
+    if "collisions_baseline_vs_hmpo" in k:
+        b, h = k["collisions_baseline_vs_hmpo"]
+        lines.append(
+            f"- Collisions with the true person: baseline {_f(b)} vs HMPO {_f(h)} of tasks "
+            f"(paper: the baseline collides when the arm occludes the person): "
+            f"{'holds' if k['baseline_collides_more'] else 'does NOT hold'}."
+        )
+        b, h = k["occluded_share_baseline_vs_hmpo"]
+        lines.append(
+            f"- Share of the person's joints the arm hides: baseline {_f(b, 3)} vs HMPO "
+            f"{_f(h, 3)} (paper: the aware planner first clears the view): "
+            f"{'holds' if k['hmpo_sees_more'] else 'does NOT hold'}."
+        )
+        b, h = k["detour_baseline_vs_hmpo"]
+        lines.append(f"- Gripper path over straight distance: baseline {_f(b)} vs HMPO {_f(h)}.")
+    if "occlusion_cost_pred_err_reduction_pct" in k:
+        r = k["occlusion_cost_pred_err_reduction_pct"]
+        lines.append(
+            f"- The occlusion cost alone (HMPO with vs without it): prediction error "
+            f"{_f(r, 1)}% lower."
+        )
+    return "\n".join(lines)
+
+
+def write_report(out: Path, results: dict, tasks, curves, dataset, loop_configs, model) -> dict:
+    """Write everything into ``out``; returns the paths by name."""
+    out.mkdir(parents=True, exist_ok=True)
+    results["claims"] = claims(results)
+    header = (
+        f"Closed loop on `{results['dataset']}` ({results['n_tasks']} tasks, seed "
+        f"{results['seed']}, predictor config `{results['config']}`).\n\n"
+    )
+    paths = {
+        "table": atomic_write_text(out / "table.md", header + table(results) + "\n"),
+        "claims": atomic_write_text(out / "claims.md", header + claims_text(results) + "\n"),
+    }
+    paths["separation"] = plot_separation(out / "separation.png", tasks, curves)
+    paths["occlusion"] = plot_occlusion(out / "occlusion_share.png", curves, results)
+    paths["error"] = plot_error(out / "pred_error_vs_horizon.png", results)
+    pair = trajectory_strip(out / "trajectory_pair.png", tasks, curves, dataset, model)
+    if pair is not None:
+        paths["trajectory_pair"] = pair
+    results["figures"] = {k: str(Path(v).name) for k, v in paths.items()}
+    paths["results"] = atomic_write_json(out / "results.json", finite_or_none(results))
+    return paths
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _style(name: str, i: int):
+    if name == "baseline":
+        return {"color": "tab:red", "lw": 2.0, "zorder": 3}
+    if name == "hmpo":
+        return {"color": "tab:blue", "lw": 2.0, "zorder": 4}
+    return {"color": _plt().get_cmap("tab10")((i + 2) % 10), "lw": 0.9, "alpha": 0.7}
+
+
+def plot_separation(path: Path, tasks, curves) -> Path:
+    plt = _plt()
+    n = len(tasks)
+    cols = min(4, n)
+    rows = int(math.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.5 * rows), squeeze=False)
+    for k, task in enumerate(tasks):
+        ax = axes[k // cols][k % cols]
+        for i, (name, cs) in enumerate(curves.items()):
+            c = cs[k]
+            ax.plot(c.times, c.separation, label=name, **_style(name, i))
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_title(task.name, fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.grid(alpha=0.3)
+    for k in range(n, rows * cols):
+        axes[k // cols][k % cols].axis("off")
+    axes[0][0].set_ylabel("arm - true person (m)", fontsize=7)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=7)
+    fig.suptitle("Separation between the arm and the true person over task time (s)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.97))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_occlusion(path: Path, curves, results: dict) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    for i, (name, cs) in enumerate(curves.items()):
+        grid = np.arange(0.0, max(c.frame_times[-1] for c in cs) + 1e-9, 0.2)
+        stack = np.full((len(cs), len(grid)), np.nan)
+        for k, c in enumerate(cs):
+            inside = grid <= c.frame_times[-1] + 1e-9
+            stack[k, inside] = np.interp(grid[inside], c.frame_times, c.hidden)
+        with np.errstate(invalid="ignore"):
+            mean = np.nanmean(stack, axis=0)
+        label = f"{name} ({_f(results['configs'][name]['occluded_share'], 3)})"
+        ax.plot(grid, mean, label=label, **_style(name, i))
+    ax.set_xlabel("task time (s)")
+    ax.set_ylabel("share of the person's joints hidden")
+    ax.set_title("Occlusion by the arm over time (mean over tasks)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_error(path: Path, results: dict) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    h = results["horizons_s"]
+    for i, (name, s) in enumerate(results["configs"].items()):
+        ys = [np.nan if v is None else v for v in s["pred_err_cm_by_horizon"]]
+        ax.plot(h, ys, marker="o", ms=3, label=name, **_style(name, i))
+    ax.set_xlabel("prediction time (s)")
+    ax.set_ylabel("error along the executed motion (cm)")
+    ax.set_title("Prediction error inside the loop", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _pick_task(curves) -> int:
+    # The task where the aware planner cleared the view most against the baseline.
+    b, h = curves["baseline"], curves["hmpo"]
+    gain = [cb.hidden.mean() - ch.hidden.mean() for cb, ch in zip(b, h, strict=True)]
+    return int(np.argmax(gain))
+
+
+def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 5) -> Path | None:
+    """Baseline (top) and HMPO (bottom) over the same head-camera frames of one task, each
+    with its whole gripper path projected (red: baseline, blue: HMPO) and the true joints
+    (green seen, red hidden by the arm)."""
+    if not all(name in curves for name in MAIN):
+        return None
+    k = _pick_task(curves)
+    task = tasks[k]
+    renderer = RobotRenderer(camera_stream=dataset.camera_stream)
+    cam = dataset.colour_camera
+    world_to_cam = np.linalg.inv(task.scene.camera_pose)
+    rows = []
+    for name, colour in (("baseline", (40, 40, 220)), ("hmpo", (220, 120, 30))):
+        c = curves[name][k]
+        picks = np.linspace(0, len(c.frames) - 1, n_frames).round().astype(int)
+        tiles = []
+        for p in picks:
+            frame, q = int(c.frames[p]), c.q_full[p]
+            img = dataset.raw_frame(frame, "colour")
+            depth = dataset.raw_frame(frame, "depth")
+            view = renderer.render_frame(
+                q, img, depth, cam, dataset.depth_camera, dataset.depth_to_colour,
+                skeleton=dataset.index.skeleton[frame].astype(np.float64),
+            )  # fmt: skip
+            tile = cv2.cvtColor(np.ascontiguousarray(view.colour), cv2.COLOR_RGB2BGR)
+            for other, oc in (("baseline", (40, 40, 220)), ("hmpo", (220, 120, 30))):
+                g = curves[other][k].gripper
+                pts = g @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+                uv, z = cam.project(pts)
+                ok = np.isfinite(uv).all(axis=1) & (z > 0.05)
+                poly = uv[ok].round().astype(np.int32)
+                if len(poly) > 1:
+                    cv2.polylines(tile, [poly], False, oc, 2 if other == name else 1, cv2.LINE_AA)
+            uv, _ = cam.project(dataset.index.skeleton[frame].astype(np.float64))
+            for (u, v), s in zip(uv, view.joint_states, strict=True):
+                if np.isfinite(u) and np.isfinite(v):
+                    col = (0, 0, 255) if s == JointState.OCCLUDED else (0, 200, 0)
+                    cv2.circle(tile, (int(u), int(v)), 3, col, -1, cv2.LINE_AA)
+            t = float(c.frame_times[p])
+            label = f"{name} t={t:.1f}s hidden {100 * c.hidden[p]:.0f}%"
+            cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+            tiles.append(tile)
+        rows.append(np.concatenate(tiles, axis=1))
+    strip = np.concatenate(rows, axis=0)
+    scale = min(1.0, 2400 / strip.shape[1])
+    if scale < 1.0:
+        strip = cv2.resize(strip, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".png", strip)
+    if not ok:
+        raise RuntimeError(f"{path}: PNG encoding failed")
+    from hmpo.atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, buf.tobytes())
+    return path

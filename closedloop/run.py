@@ -1,0 +1,221 @@
+"""``hmpo plan-eval``: every configuration of :mod:`closedloop.configs` on the same seeded
+tasks, with the trained predictors of each task's fold, then the table, JSON and plots.
+
+For each task (:mod:`closedloop.tasks`) and configuration the loop
+(:func:`planner.loop.run_loop`) runs with a fresh :class:`~closedloop.perception.HeadCamera`:
+every 0.5 s the camera renders the history window with the arm where it was, the
+predictor answers, the planner replans, the arm executes. Networks come from
+``runs/train/<config>/<dataset>/<variant>/fold<k>`` (trained there first, through
+:func:`models.train.train_run`, when missing), so a task is only ever watched by models
+that never saw its sequence.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
+from closedloop.metrics import EpisodeCurves, episode_metrics
+from closedloop.perception import (
+    HeadCamera,
+    OraclePerception,
+    Perception,
+    baseline_predictor,
+    network_predictor,
+    occlusion_probe,
+)
+from closedloop.tasks import Task, make_tasks
+from hmpo.robot import load_fetch
+from loaders.dataset import OcclusionDataset
+from models.config import Config, load_config
+from models.data import dataset_name
+from models.train import DEFAULT_CACHE, default_out, load_trained, train_run
+from planner.kinematics import ArmModel
+from planner.loop import run_loop
+
+
+class Predictors:
+    """Trained networks per (variant, fold), loaded (or trained) once."""
+
+    def __init__(self, source: str, config: Config, device: str, cache_dir, train_root, log):
+        self.source, self.config, self.device = source, config, device
+        self.cache_dir, self.train_root, self.log = cache_dir, train_root, log
+        self._nets: dict[tuple[str, int], torch.nn.Module] = {}
+
+    def network(self, variant: str, fold: int):
+        key = (variant, fold)
+        if key not in self._nets:
+            if self.train_root is not None:
+                run_dir = (
+                    Path(self.train_root) / self.config.name / dataset_name(self.source)
+                    / variant / f"fold{fold}"
+                )  # fmt: skip
+            else:
+                run_dir = default_out(self.config, self.source, variant, fold)
+            train_run(
+                self.source, self.config, variant, fold, run_dir, self.device, self.cache_dir,
+                log=self.log,
+            )  # fmt: skip
+            net = load_trained(run_dir, self.config, variant).eval()
+            self._nets[key] = net
+        return self._nets[key]
+
+
+def needed_networks(loop_configs: list[LoopConfig]) -> list[str]:
+    """Network variants the configurations need (skeleton baselines take HMPO's mean pose)."""
+    need = {c.predictor for c in loop_configs if c.predictor in NETWORK_PREDICTORS}
+    if any(c.predictor not in NETWORK_PREDICTORS + ("oracle",) for c in loop_configs):
+        need.add("hmpo")
+    return sorted(need)
+
+
+def perception_for(
+    loop_config: LoopConfig, camera: HeadCamera, predictors: Predictors, config: Config, tree
+):
+    horizons = tuple(config.data.horizons)
+    fold = camera.task.fold
+    name = loop_config.predictor
+    if name == "oracle":
+        return OraclePerception(camera, horizons)
+    if name in NETWORK_PREDICTORS:
+        net = predictors.network(name, fold)
+        return Perception(camera, network_predictor(net), horizons, net.variant.image_channels)
+    # Skeleton baselines place never-seen joints with the fold's training mean pose.
+    mean_pose = predictors.network("hmpo", fold).mean_pose.double()
+    dt = float(camera.dataset.history_dt)
+    predict = baseline_predictor(name, horizons, dt, tree, mean_pose, config.ekf)
+    return Perception(camera, predict, horizons)
+
+
+def plan_eval(
+    manifests: str | os.PathLike,
+    config_name: str = "demo",
+    out: str | os.PathLike = "runs/plan_eval",
+    n_tasks: int = 12,
+    seed: int = 0,
+    configs: list[str] | None = None,
+    folds: tuple[int, ...] | None = None,
+    candidates: int = 8,
+    data_root: str | os.PathLike | None = None,
+    train_root: str | os.PathLike | None = None,
+    cache_dir: str | os.PathLike = DEFAULT_CACHE,
+    device: str = "cpu",
+    overrides: dict | None = None,
+    log=print,
+) -> dict:
+    """Run the comparison and write ``out``/results.json, table.md and the figures."""
+    from closedloop.report import write_report
+    from models.baselines import SkeletonTree
+
+    config = load_config(config_name, overrides)
+    if config.train.threads:
+        torch.set_num_threads(int(config.train.threads))
+    source = str(manifests)
+    loop_configs = get_configs(configs)
+    dataset = OcclusionDataset(
+        source, split="all", history=config.data.history, horizons=config.data.horizons,
+        crop=config.data.crop, data_root=data_root, seed=config.data.seed,
+    )  # fmt: skip
+    model = ArmModel(load_fetch())
+    probe = occlusion_probe(dataset)
+    tree = SkeletonTree.from_joint_set(dataset.joint_set)
+    start = time.perf_counter()
+    tasks = make_tasks(dataset, model, n_tasks, seed, tuple(folds or config.eval.folds), candidates)
+    tasks_s = time.perf_counter() - start
+    log(f"plan-eval: {len(tasks)} tasks on {dataset_name(source)} ({tasks_s:.1f} s)")
+    predictors = Predictors(source, config, device, cache_dir, train_root, log)
+    for fold in sorted({t.fold for t in tasks}):  # train or load before the timed loop
+        for variant in needed_networks(loop_configs):
+            predictors.network(variant, fold)
+    episodes: dict[str, list[dict]] = {c.name: [] for c in loop_configs}
+    curves: dict[str, list[EpisodeCurves]] = {c.name: [] for c in loop_configs}
+    max_gap = 1.5 / dataset.fps  # neighbouring frames, one missing frame at most
+    bar = tqdm(total=len(tasks) * len(loop_configs), desc="plan-eval", unit="episode")
+    for task in tasks:
+        for c in loop_configs:
+            camera = HeadCamera(dataset, task, model, probe)
+            perceive = perception_for(c, camera, predictors, config, tree)
+            loop = run_loop(task.scene, model, c.planner, perceive)
+            m, curve = episode_metrics(task, loop, model, camera.joint_states, max_gap)
+            episodes[c.name].append(m)
+            curves[c.name].append(curve)
+            bar.update(1)
+    bar.close()
+    results = {
+        "dataset": dataset_name(source),
+        "manifests": source,
+        "config": config.name,
+        "seed": int(seed),
+        "n_tasks": len(tasks),
+        "candidates": int(candidates),
+        "horizons_s": list(config.data.horizons),
+        "tasks": [_task_summary(t) for t in tasks],
+        "configs": {c.name: summarize(c, episodes[c.name]) for c in loop_configs},
+        "episodes": episodes,
+        "time_s": time.perf_counter() - start,
+    }
+    write_report(Path(out), results, tasks, curves, dataset, loop_configs, model)
+    log(f"plan-eval: wrote {Path(out) / 'results.json'} ({results['time_s']:.0f} s)")
+    return results
+
+
+def _task_summary(task: Task) -> dict:
+    s = task.scene
+    return {
+        "task": task.number,
+        "sequence": task.sequence,
+        "fold": task.fold,
+        "t0_s": task.t0,
+        "duration_s": s.duration,
+        "start_xyz": [float(v) for v in s.start_xyz],
+        "goal_xyz": [float(v) for v in s.goal_xyz],
+        "obstacles": list(s.obstacle_names),
+        "straight_separation_m": task.straight_separation_m,
+    }
+
+
+def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
+    """Per-configuration figures over its episodes (the keys of results.json)."""
+
+    def mean(key: str) -> float:
+        v = np.array([e[key] for e in episodes], dtype=np.float64)
+        return float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+
+    replan = np.concatenate([np.asarray(e["replan_ms"], float) for e in episodes] or [[]])
+    by_h = np.array(
+        [[np.nan if v is None else v for v in e["pred_err_cm_by_horizon"]] for e in episodes]
+    )
+    return {
+        "label": config.label,
+        "group": config.group,
+        "planner": "occlusion-aware" if config.planner.use_occlusion else "baseline",
+        "predictor": config.predictor,
+        "episodes": len(episodes),
+        "collision_rate": mean("collision"),
+        "static_collision_rate": mean("static_collision"),
+        "min_separation_m": mean("min_separation_m"),
+        "min_separation_worst_m": float(min(e["min_separation_m"] for e in episodes)),
+        "time_to_goal_s": mean("time_to_goal_s"),
+        "reached_goal_rate": float(np.mean([np.isfinite(e["time_to_goal_s"]) for e in episodes])),
+        "path_length_m": mean("path_length_m"),
+        "detour": mean("detour"),
+        "occluded_share": mean("occluded_share"),
+        "any_hidden_share": mean("any_hidden_share"),
+        "pred_err_cm": mean("pred_err_cm"),
+        "pred_err_cm_by_horizon": [
+            float(v) if np.isfinite(v) else None for v in np.nanmean(by_h, axis=0)
+        ]
+        if len(by_h)
+        else [],
+        "replan_ms_median": float(np.median(replan)) if replan.size else float("nan"),
+        "replan_ms_p95": float(np.percentile(replan, 95)) if replan.size else float("nan"),
+        "perceive_ms_median": mean("perceive_ms_median"),
+        "confidence_hidden": mean("confidence_hidden"),
+        "confidence_seen": mean("confidence_seen"),
+    }

@@ -1,0 +1,287 @@
+"""The closed loop on a tiny augmented demo dataset: metrics on hand-computed cases, the
+perception chain (render -> occlusion -> zeroed skeleton -> predictor -> confidences), the
+aware planner clearing the view, and a smoke run of plan-eval."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from closedloop.configs import BY_NAME, get_configs
+from closedloop.metrics import (
+    detour_ratio,
+    episode_metrics,
+    hidden_share,
+    latency,
+    path_length,
+    prediction_errors,
+    time_to_goal,
+    truth_at,
+)
+from closedloop.perception import (
+    HeadCamera,
+    OraclePerception,
+    Perception,
+    baseline_predictor,
+    network_predictor,
+    occlusion_probe,
+)
+from closedloop.run import Predictors
+from closedloop.tasks import make_tasks
+from hmpo.demo.build import build_demo_dataset
+from hmpo.robot import load_fetch
+from hmpo.robot.ik import solve_arm_ik
+from loaders.dataset import OcclusionDataset
+from models.baselines import SkeletonTree
+from models.config import load_config
+from pipeline.runner import run_job
+from pipeline.spec import JobSpec
+from planner.human import HumanPrediction
+from planner.kinematics import ArmModel
+from planner.loop import run_loop
+from planner.trajectory import Trajectory
+from renderers import JointState
+
+REPO = Path(__file__).resolve().parents[1]
+V, H, X = JointState.VISIBLE, JointState.OCCLUDED, JointState.OUTSIDE
+
+
+def _quiet(*_args) -> None:
+    pass
+
+
+# ----------------------------------------------------------------- metrics, by hand
+def test_path_length_and_detour():
+    pts = np.array([[0.0, 0, 0], [3, 0, 0], [3, 4, 0]])
+    assert path_length(pts) == pytest.approx(7.0)
+    straight = np.array([[0.0, 0, 0], [3.5, 0, 0]])
+    assert detour_ratio(pts, straight) == pytest.approx(2.0)
+    assert np.isnan(detour_ratio(pts, np.zeros((2, 3))))
+
+
+def test_time_to_goal_is_when_the_gripper_stays():
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    goal = np.zeros(3)
+    # Passes through the goal at t=1, leaves, comes back to stay at t=3.
+    x = np.array([1.0, 0.0, 0.5, 0.01, 0.0])
+    pts = np.stack([x, 0 * x, 0 * x], axis=1)
+    assert time_to_goal(t, pts, goal, tol=0.02) == 3.0
+    assert np.isnan(time_to_goal(t, pts + 1.0, goal))
+    assert time_to_goal(t, 0 * pts, goal) == 0.0
+
+
+def test_latency_median_and_p95():
+    med, p95 = latency(np.arange(1.0, 101.0))
+    assert med == pytest.approx(50.5) and p95 == pytest.approx(95.05)
+    assert all(np.isnan(latency(np.array([]))))
+
+
+def test_hidden_share_counts_joints_in_view():
+    states = np.array([[V, H, H, X], [V, V, V, V], [X, X, X, X]], dtype=np.int8)
+    np.testing.assert_allclose(hidden_share(states), [2 / 3, 0.0, 0.0])
+
+
+def test_truth_interpolates_between_frames_and_respects_gaps():
+    times = np.array([0.0, 0.2, 0.4, 1.0])
+    truth = np.zeros((4, 2, 3))
+    truth[:, 0, 0] = [0.0, 1.0, 2.0, 5.0]
+    truth[1, 1] = np.nan
+    got = truth_at(times, truth, 0.1, max_gap=0.3)
+    assert got[0, 0] == pytest.approx(0.5) and np.isnan(got[1]).all()
+    assert truth_at(times, truth, 0.2, 0.3)[0, 0] == pytest.approx(1.0)
+    assert np.isnan(truth_at(times, truth, 0.7, 0.3)).all()  # 0.6 s between frames
+    assert np.isnan(truth_at(times, truth, 1.5, 0.3)).all()  # after the recording
+
+
+def test_prediction_errors_against_known_offsets():
+    times = np.arange(0.0, 2.01, 0.5)
+    truth = np.zeros((len(times), 2, 3))
+    joints = np.zeros((3, 2, 3))
+    joints[1] += [0.1, 0.0, 0.0]  # 10 cm off at +0.5 s
+    joints[2, 0] += [0.0, 0.3, 0.4]  # one joint 50 cm off at +1 s, the other exact
+    pred = HumanPrediction(np.array([0.5, 1.0, 1.5]), joints, ((0, 1),))
+    err = prediction_errors([pred], times, truth, max_gap=0.6)
+    np.testing.assert_allclose(err, [[0.1, 0.25]])
+
+
+# ------------------------------------------------------------------- the tiny world
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    base = tmp_path_factory.mktemp("closedloop")
+    root = build_demo_dataset(
+        base / "demo", n_sequences=3, seconds=12.0, fps=5.0, scale=0.25, workers=1,
+        progress=False,
+    )  # fmt: skip
+    manifests = base / "manifests"
+    assert run_job(JobSpec("demo", str(root), str(manifests)), executor="serial").ok
+    config = load_config("tiny", {"eval.folds": [0]})
+    dataset = OcclusionDataset(
+        manifests, split="all", history=config.data.history, horizons=config.data.horizons,
+        crop=config.data.crop,
+    )  # fmt: skip
+    model = ArmModel(load_fetch())
+    tasks = make_tasks(dataset, model, 2, seed=3, folds=(0,), candidates=2)
+    predictors = Predictors(str(manifests), config, "cpu", base / "cache", base / "train", _quiet)
+    return {
+        "base": base,
+        "manifests": manifests,
+        "config": config,
+        "dataset": dataset,
+        "model": model,
+        "tasks": tasks,
+        "predictors": predictors,
+        "probe": occlusion_probe(dataset),
+    }
+
+
+def test_tasks_are_seeded_held_out_and_recorded(world):
+    again = make_tasks(world["dataset"], world["model"], 2, seed=3, folds=(0,), candidates=2)
+    for a, b in zip(world["tasks"], again, strict=True):
+        assert a.sequence == b.sequence and a.t0 == b.t0
+        np.testing.assert_array_equal(a.scene.q_goal, b.scene.q_goal)
+    ix = world["dataset"].index
+    for task in world["tasks"]:
+        assert task.fold == 0
+        # The person is the recording, mapped by the head camera's pose.
+        first = task.frames.tolist().index(task.first_frame)
+        cam = task.scene.camera_pose
+        expected = ix.skeleton[task.first_frame].astype(float) @ cam[:3, :3].T + cam[:3, 3]
+        np.testing.assert_allclose(task.truth[first], expected, atol=1e-6)
+        np.testing.assert_allclose(task.scene.human.at(np.array([0.0]))[0], expected, atol=1e-6)
+        assert task.scene.duration + 3.0 <= task.truth_times[-1] + 1e-6
+        assert np.isfinite(task.straight_separation_m)
+
+
+def _occluding_start(task, model):
+    """The task with the gripper put on the camera's line of sight to the person's chest."""
+    scene = task.scene
+    cam = scene.camera_pose[:3, 3]
+    chest = scene.human.at(np.array([0.0]))[0][1]
+    robot = model.robot
+    for d in (0.55, 0.6, 0.65, 0.7, 0.5, 0.75):
+        target = cam + d * (chest - cam) / np.linalg.norm(chest - cam)
+        res = solve_arm_ik(robot, scene.reference, target, n_seeds=4, seed=1)
+        q = res.q[model.planning_joints]
+        if res.converged and (q > model.lower + 0.02).all() and (q < model.upper - 0.02).all():
+            new = dataclasses.replace(scene, q_start=q, start_xyz=target)
+            return dataclasses.replace(task, scene=new)
+    pytest.skip("no occluding start found for this task")
+
+
+def _perception(world, name, task):
+    camera = HeadCamera(world["dataset"], task, world["model"], world["probe"])
+    cfg = world["config"]
+    horizons = tuple(cfg.data.horizons)
+    if name == "oracle":
+        return OraclePerception(camera, horizons), camera
+    if name == "ekf":
+        tree = SkeletonTree.from_joint_set(world["dataset"].joint_set)
+        mean = world["predictors"].network("hmpo", task.fold).mean_pose.double()
+        predict = baseline_predictor("ekf", horizons, 0.2, tree, mean, cfg.ekf)
+        return Perception(camera, predict, horizons), camera
+    net = world["predictors"].network(name, task.fold)
+    return Perception(camera, network_predictor(net), horizons, net.variant.image_channels), camera
+
+
+@pytest.mark.parametrize("predictor", ["hmpo", "ekf"])
+def test_a_configuration_that_hides_the_person_lowers_confidence(world, predictor):
+    task = world["tasks"][0]
+    hiding = _occluding_start(task, world["model"])
+    clear = dataclasses.replace(
+        task, scene=dataclasses.replace(task.scene, q_start=task.scene.q_goal)
+    )
+    out = {}
+    for key, t in (("hiding", hiding), ("clear", clear)):
+        perceive, camera = _perception(world, predictor, t)
+        q = t.scene.q_start
+        executed = Trajectory(np.array([-1.0, 0.0]), np.stack([q, q]), np.zeros((2, len(q))))
+        pred = perceive(0.0, executed)
+        seen = perceive.seen[-1]
+        out[key] = (pred, seen)
+    hidden_now = ~out["hiding"][1]
+    assert hidden_now.sum() >= 5, "the arm must hide part of the person"
+    assert out["clear"][1].sum() > out["hiding"][1].sum()
+    conf_hiding = out["hiding"][0].confidence
+    conf_clear = out["clear"][0].confidence
+    assert conf_hiding.mean() < conf_clear.mean()
+    # A hidden joint is trusted less than when the same joint is seen.
+    assert conf_hiding[0][hidden_now].mean() < conf_clear[0][hidden_now].mean()
+    if predictor == "ekf":
+        assert (conf_hiding[:, hidden_now] == 0).all()
+    # The skeleton input had those joints zeroed, as in training.
+    assert out["hiding"][0].joints.shape == (7, 25, 3)
+
+
+def test_the_aware_planner_then_clears_the_view(world):
+    task = _occluding_start(world["tasks"][0], world["model"])
+    share = {}
+    for name in ("baseline_planner_hmpo", "hmpo"):
+        c = BY_NAME[name]
+        perceive, camera = _perception(world, c.predictor, task)
+        loop = run_loop(task.scene, world["model"], c.planner, perceive)
+        m, curves = episode_metrics(task, loop, world["model"], camera.joint_states, 0.3)
+        assert curves.hidden[0] > 0.2, "the task starts with the person hidden"
+        assert m["limits_ok"] and m["goal_error_m"] < 0.01
+        share[name] = m["occluded_share"]
+    assert share["hmpo"] < share["baseline_planner_hmpo"]
+
+
+def test_oracle_loop_measures_zero_prediction_error(world):
+    task = world["tasks"][1]
+    perceive, camera = _perception(world, "oracle", task)
+    loop = run_loop(task.scene, world["model"], BY_NAME["aware_oracle"].planner, perceive)
+    m, _ = episode_metrics(task, loop, world["model"], camera.joint_states, 0.3)
+    assert m["pred_err_cm"] < 0.5
+    assert len(m["replan_ms"]) == m["cycles"] - 1
+    assert np.isfinite(m["min_separation_m"]) and 0.0 <= m["occluded_share"] <= 1.0
+
+
+def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
+    from closedloop.cli import main
+
+    out = world["base"] / "plan_eval"
+    args = [
+        "--manifests", str(world["manifests"]), "--config", "tiny", "--set", "eval.folds=[0]",
+        "--tasks", "2", "--candidates", "2", "--configs", "baseline,hmpo,aware_oracle",
+        "--out", str(out), "--train-root", str(world["base"] / "train"),
+        "--cache-dir", str(world["base"] / "cache"),
+    ]  # fmt: skip
+    assert main(args) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["configs"]) == {"baseline", "hmpo", "aware_oracle"}
+    for s in results["configs"].values():
+        for key in (
+            "collision_rate", "min_separation_m", "time_to_goal_s", "occluded_share",
+            "pred_err_cm", "replan_ms_median",
+        ):  # fmt: skip
+            assert key in s
+        assert s["episodes"] == 2 and 0.0 <= s["collision_rate"] <= 1.0
+    assert results["configs"]["aware_oracle"]["pred_err_cm"] < 0.5
+    assert "| configuration |" in (out / "table.md").read_text()
+    for fig in ("separation.png", "occlusion_share.png", "pred_error_vs_horizon.png",
+                "trajectory_pair.png"):  # fmt: skip
+        assert (out / fig).stat().st_size > 5_000
+    # The same tasks in every configuration.
+    assert len({e["task"] for e in results["episodes"]["hmpo"]}) == 2
+
+
+def test_make_plan_eval_passes_its_variables():
+    cmd = [
+        "make", "-n", "-s", "-C", str(REPO), "plan-eval", "MANIFESTS=m", "CONFIG=tiny",
+        "TASKS=3", "PLAN_OUT=o", "PLAN_ARGS=--configs hmpo",
+    ]  # fmt: skip
+    text = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    text = text.replace("\\\n", " ")
+    line = next(ln for ln in text.splitlines() if "hmpo plan-eval" in ln)
+    for part in ("--manifests m", "--config tiny", "--out o", "--tasks 3", "--configs hmpo"):
+        assert part in line
+
+
+def test_unknown_configuration_is_named():
+    with pytest.raises(ValueError, match="nope"):
+        get_configs(["hmpo", "nope"])
