@@ -29,11 +29,10 @@ def path_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
-def detour_ratio(points: np.ndarray, reference: np.ndarray) -> float:
-    """Path length of ``points`` over that of ``reference`` (the same task's gripper path
-    when the arm moves straight in joint space: 1 = no detour)."""
-    ref = path_length(reference)
-    return path_length(points) / ref if ref > 1e-9 else float("nan")
+def detour(points: np.ndarray, reference: np.ndarray) -> float:
+    """Extra path length (m) of ``points`` over ``reference`` (the same task's gripper path
+    when the arm moves straight in joint space; 0 = no detour, negative = shorter)."""
+    return path_length(points) - path_length(reference)
 
 
 def time_to_goal(
@@ -152,7 +151,7 @@ def episode_metrics(
         "min_separation_m": float(min(sep.min(), check.min_human_distance)),
         "time_to_goal_s": time_to_goal(t, grip, scene.goal_xyz),
         "path_length_m": path_length(grip),
-        "detour": detour_ratio(grip, gripper_position(model, scene.reference, straight)),
+        "detour_m": detour(grip, gripper_position(model, scene.reference, straight)),
         "occluded_share": float(hidden.mean()),
         "any_hidden_share": float((hidden > 0).mean()),
         "pred_err_cm": float(100 * np.nanmean(err)) if np.isfinite(err).any() else float("nan"),

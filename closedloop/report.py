@@ -45,7 +45,7 @@ def table(results: dict) -> str:
     """The comparison as a markdown table, one row per configuration."""
     head = (
         "| configuration | planner | predictor | collision rate | min separation (m) | "
-        "time to goal (s) | path (m) | detour | occluded share | pred. error (cm) | "
+        "time to goal (s) | path (m) | detour (m) | occluded share | pred. error (cm) | "
         "replan ms median / p95 |\n|---|---|---|---|---|---|---|---|---|---|---|"
     )
     rows = [head]
@@ -53,7 +53,7 @@ def table(results: dict) -> str:
         rows.append(
             f"| {s['label']} (`{name}`) | {s['planner']} | {s['predictor']} | "
             f"{_f(s['collision_rate'])} | {_f(s['min_separation_m'], 3)} | "
-            f"{_f(s['time_to_goal_s'])} | {_f(s['path_length_m'])} | {_f(s['detour'])} | "
+            f"{_f(s['time_to_goal_s'])} | {_f(s['path_length_m'])} | {_f(s['detour_m'])} | "
             f"{_f(s['occluded_share'], 3)} | {_f(s['pred_err_cm'], 1)} | "
             f"{_f(s['replan_ms_median'], 1)} / {_f(s['replan_ms_p95'], 1)} |"
         )
@@ -78,7 +78,7 @@ def claims(results: dict) -> dict:
         out["baseline_collides_more"] = b["collision_rate"] > h["collision_rate"]
         out["occluded_share_baseline_vs_hmpo"] = [b["occluded_share"], h["occluded_share"]]
         out["hmpo_sees_more"] = h["occluded_share"] < b["occluded_share"]
-        out["detour_baseline_vs_hmpo"] = [b["detour"], h["detour"]]
+        out["detour_m_baseline_vs_hmpo"] = [b["detour_m"], h["detour_m"]]
     if "hmpo" in c and "baseline_planner_ekf" in c:
         out["pred_err_reduction_vs_ekf_pct"] = reduction(
             c["hmpo"]["pred_err_cm"], c["baseline_planner_ekf"]["pred_err_cm"]
@@ -120,8 +120,11 @@ def claims_text(results: dict) -> str:
             f"{_f(h, 3)} (paper: the aware planner first clears the view): "
             f"{'holds' if k['hmpo_sees_more'] else 'does NOT hold'}."
         )
-        b, h = k["detour_baseline_vs_hmpo"]
-        lines.append(f"- Gripper path over straight distance: baseline {_f(b)} vs HMPO {_f(h)}.")
+        b, h = k["detour_m_baseline_vs_hmpo"]
+        lines.append(
+            f"- Detour (gripper path beyond the straight joint-space motion's): baseline "
+            f"{_f(b)} m vs HMPO {_f(h)} m (paper: the aware planner detours first)."
+        )
     if "occlusion_cost_pred_err_reduction_pct" in k:
         r = k["occlusion_cost_pred_err_reduction_pct"]
         lines.append(

@@ -36,6 +36,7 @@ from loaders.dataset import OcclusionDataset
 from models.config import Config, load_config
 from models.data import dataset_name
 from models.train import DEFAULT_CACHE, default_out, load_trained, train_run
+from planner.config import PlannerConfig
 from planner.kinematics import ArmModel
 from planner.loop import run_loop
 
@@ -180,6 +181,16 @@ def _task_summary(task: Task) -> dict:
     }
 
 
+def planner_terms(p: PlannerConfig) -> str:
+    """The planner's human terms in a few words (the table's planner column)."""
+    if p.use_occlusion:
+        occ = "occlusion cost" + (" (no conf. weights)" if p.occlusion_confidence_gain == 0 else "")
+    else:
+        occ = "no occlusion cost"
+    radius = "confidence radius" if p.use_confidence_radius else f"fixed r {p.fixed_radius:g} m"
+    return f"{occ}, {radius}"
+
+
 def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
     """Per-configuration figures over its episodes (the keys of results.json)."""
 
@@ -194,7 +205,7 @@ def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
     return {
         "label": config.label,
         "group": config.group,
-        "planner": "occlusion-aware" if config.planner.use_occlusion else "baseline",
+        "planner": planner_terms(config.planner),
         "predictor": config.predictor,
         "episodes": len(episodes),
         "collision_rate": mean("collision"),
@@ -204,7 +215,7 @@ def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
         "time_to_goal_s": mean("time_to_goal_s"),
         "reached_goal_rate": float(np.mean([np.isfinite(e["time_to_goal_s"]) for e in episodes])),
         "path_length_m": mean("path_length_m"),
-        "detour": mean("detour"),
+        "detour_m": mean("detour_m"),
         "occluded_share": mean("occluded_share"),
         "any_hidden_share": mean("any_hidden_share"),
         "pred_err_cm": mean("pred_err_cm"),

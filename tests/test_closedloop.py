@@ -14,7 +14,7 @@ import pytest
 
 from closedloop.configs import BY_NAME, get_configs
 from closedloop.metrics import (
-    detour_ratio,
+    detour,
     episode_metrics,
     hidden_share,
     latency,
@@ -59,9 +59,9 @@ def _quiet(*_args) -> None:
 def test_path_length_and_detour():
     pts = np.array([[0.0, 0, 0], [3, 0, 0], [3, 4, 0]])
     assert path_length(pts) == pytest.approx(7.0)
-    straight = np.array([[0.0, 0, 0], [3.5, 0, 0]])
-    assert detour_ratio(pts, straight) == pytest.approx(2.0)
-    assert np.isnan(detour_ratio(pts, np.zeros((2, 3))))
+    straight = np.array([[0.0, 0, 0], [3.0, 4.0, 0]])
+    assert detour(pts, straight) == pytest.approx(2.0)
+    assert detour(straight, pts) == pytest.approx(-2.0)
 
 
 def test_time_to_goal_is_when_the_gripper_stays():
