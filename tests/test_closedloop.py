@@ -157,20 +157,32 @@ def test_tasks_are_seeded_held_out_and_recorded(world):
         assert np.isfinite(task.straight_separation_m)
 
 
-def _occluding_start(task, model):
-    """The task with the gripper put on the camera's line of sight to the person's chest."""
-    scene = task.scene
+def _occluding_start(world, task):
+    """The task with the arm put where it hides most of the person from the head camera (the
+    gripper on the camera's line of sight to a body point, at several distances)."""
+    model, scene = world["model"], task.scene
+    camera = HeadCamera(world["dataset"], task, model, world["probe"])
     cam = scene.camera_pose[:3, 3]
-    chest = scene.human.at(np.array([0.0]))[0][1]
-    robot = model.robot
-    for d in (0.55, 0.6, 0.65, 0.7, 0.5, 0.75):
-        target = cam + d * (chest - cam) / np.linalg.norm(chest - cam)
-        res = solve_arm_ik(robot, scene.reference, target, n_seeds=4, seed=1)
-        q = res.q[model.planning_joints]
-        if res.converged and (q > model.lower + 0.02).all() and (q < model.upper - 0.02).all():
-            new = dataclasses.replace(scene, q_start=q, start_xyz=target)
-            return dataclasses.replace(task, scene=new)
-    pytest.skip("no occluding start found for this task")
+    body = scene.human.at(np.array([0.0]))[0]
+    best, best_hidden = None, -1
+    for point in (body[1], body[0], body[20], body.mean(axis=0)):
+        for d in (0.4, 0.5, 0.6, 0.7, 0.8):
+            target = cam + d * (point - cam) / np.linalg.norm(point - cam)
+            res = solve_arm_ik(model.robot, scene.reference, target, n_seeds=4, seed=1)
+            q = res.q[model.planning_joints]
+            if (
+                not res.converged
+                or (q < model.lower + 0.02).any()
+                or (q > model.upper - 0.02).any()
+            ):
+                continue
+            states = camera.joint_states(task.first_frame, camera.robot_q(q))
+            hidden = int((states == JointState.OCCLUDED).sum())
+            if hidden > best_hidden:
+                best, best_hidden = (q, target), hidden
+    assert best is not None, "no occluding configuration reachable for this task"
+    new = dataclasses.replace(scene, q_start=best[0], start_xyz=best[1])
+    return dataclasses.replace(task, scene=new)
 
 
 def _perception(world, name, task):
@@ -191,7 +203,7 @@ def _perception(world, name, task):
 @pytest.mark.parametrize("predictor", ["hmpo", "ekf"])
 def test_a_configuration_that_hides_the_person_lowers_confidence(world, predictor):
     task = world["tasks"][0]
-    hiding = _occluding_start(task, world["model"])
+    hiding = _occluding_start(world, task)
     clear = dataclasses.replace(
         task, scene=dataclasses.replace(task.scene, q_start=task.scene.q_goal)
     )
@@ -218,7 +230,7 @@ def test_a_configuration_that_hides_the_person_lowers_confidence(world, predicto
 
 
 def test_the_aware_planner_then_clears_the_view(world):
-    task = _occluding_start(world["tasks"][0], world["model"])
+    task = _occluding_start(world, world["tasks"][0])
     share = {}
     for name in ("baseline_planner_hmpo", "hmpo"):
         c = BY_NAME[name]
