@@ -173,12 +173,16 @@ def test_original_rows_are_the_raw_crop(ds, product, table):
         assert torch.all(s["occlusion_depth"] == BACKGROUND_DEPTH)
 
 
-def test_crop_contains_the_person(ds, table):
+def test_crop_contains_the_person_in_view(ds, table):
     rows = np.arange(0, table.num_rows, 7)
     for row in rows:
         crops = ds.crop_for(int(row))
         camera = crops.colour.camera(ds.colour_camera)
-        pixels, _ = camera.project(_skeleton(table, row))
+        joints = _skeleton(table, row)
+        # Every joint the full image shows (close up, the legs leave it) is in the crop.
+        in_image = ds.colour_camera.contains(ds.colour_camera.project(joints)[0])
+        assert in_image.sum() >= 12, row
+        pixels, _ = camera.project(joints[in_image])
         assert camera.contains(pixels).all(), row
         # ... and the person fills a good part of it, not a corner.
         extent = np.ptp(pixels, axis=0).max()

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
-from hmpo.demo import build
+from hmpo.demo import build, scene
 from hmpo.demo.choreography import CLIPS
-from loaders import TRACKED, get_reader
+from loaders import INFERRED, TRACKED, get_reader
 
 TINY = {"n_sequences": 2, "seconds": 4.0, "fps": 5.0, "scale": 0.1, "seed": 3}
 
@@ -37,7 +37,7 @@ def test_reads_back_through_the_demo_reader(built):
         seq = reader.read_sequence(name)
         assert seq.n_frames == 20 and seq.quarantine == []
         assert np.allclose(np.diff(seq.timestamps), 0.2)
-        assert np.all(seq.tracking == TRACKED)
+        assert np.all(np.isin(seq.tracking, (INFERRED, TRACKED)))
         # Exactly the skeletons and labels the generator makes (without rendering).
         expected = build.generate_sequence(i, 20, 5.0, 0.1, 3)
         assert np.allclose(seq.skeleton, expected.skeleton, atol=1e-9)
@@ -55,13 +55,26 @@ def test_labels_are_clip_names(built):
 
 def test_person_is_in_front_of_the_camera_and_in_the_images(built):
     reader = get_reader("demo", built)
+    upper = list(scene.UPPER_BODY)
     for name in reader.sequence_names():
         seq = reader.read_sequence(name)
         pixels, z = reader.colour_camera.project(seq.skeleton)
-        assert reader.colour_camera.contains(pixels).all()
         depth_px, _ = reader.depth_camera.project(seq.skeleton - reader.depth_to_colour)
-        assert reader.depth_camera.contains(depth_px).all()
-        assert 1.5 <= z.min() and z.max() <= 4.0
+        seen = reader.colour_camera.contains(pixels) & reader.depth_camera.contains(depth_px)
+        # The hips and up always; the whole body where the root stands on the far stage.
+        far = scene.full_body_required(scene.from_colour_optical(seq.skeleton))
+        assert seen[:, upper].all()
+        assert seen[far].all()
+        assert 0.6 <= z.min() and z.max() <= 4.0
+        assert np.all(z[far] >= 1.5)
+        # The Kinect reports the joints it cannot see as inferred (a pixel's slack at the
+        # borders, where the shrunk camera rounds).
+        w, h = reader.depth_camera.width, reader.depth_camera.height
+        u, v = depth_px[..., 0], depth_px[..., 1]
+        inside = (u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)
+        outside = (u < -2) | (u > w + 1) | (v < -2) | (v > h + 1)
+        assert np.all(seq.tracking[inside] == TRACKED)
+        assert np.all(seq.tracking[outside] == INFERRED)
         upright = [i for i, lab in enumerate(seq.labels) if lab != "getup_faceup"]
         head_y, foot_y = seq.skeleton[upright, 3, 1], seq.skeleton[upright, 15, 1]
         assert np.all(head_y < foot_y)  # y points down in the optical frame

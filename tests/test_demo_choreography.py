@@ -39,9 +39,78 @@ def test_labels_are_clip_names_and_cover_several_actions(take):
 
 
 def test_person_stays_in_view_and_at_kinect_range(joints):
+    assert scene.person_in_view(joints).all()
+    far = scene.full_body_required(joints)  # root on or beyond the far stage's near edge
+    upper = list(scene.UPPER_BODY)
+    seen = scene.in_images(joints, margin=0.0)
+    # Hips and everything above them in both images always, the whole body at far range.
+    assert seen[:, upper].all()
+    assert seen[far].all()
+    assert scene.in_view(joints[far], margin=0.0).all()
+    z = scene.to_colour_optical(joints)[..., 2]
+    assert z[far].min() >= 1.5 and z.max() <= 4.0
+    assert z.min() >= 0.6  # Kinect v2 measures from 0.5 m
+    # Both ranges occur, and at close range the legs do leave the image.
+    assert 0.25 < far.mean() < 0.75
+    assert not seen[~far][:, list(scene.LEG_JOINTS)].all()
+    assert {"HipLeft", "HipRight", "SpineBase", "Head"} <= {
+        KINECT_V2.joints[j] for j in scene.UPPER_BODY
+    }
+    assert {"KneeLeft", "FootRight"} <= {KINECT_V2.joints[j] for j in scene.LEG_JOINTS}
+
+
+def test_person_comes_within_reach_of_the_robot(joints, take):
+    distance = np.linalg.norm(scene.to_colour_optical(joints), axis=-1)  # colour optical frame
+    nearest = distance.min(axis=1)
+    close = nearest < 1.2
+    assert close.mean() >= 0.2
+    assert nearest.min() >= 0.6
+    # Close up the person stands at the near stage and reaches and kicks towards the robot.
+    root_x = joints[close, scene.ROOT_JOINT, 0]
+    assert root_x.max() < scene.NEAR_STAGE_X[1] + choreography.NEAR_SLACK
+    labels = np.array(take.labels)
+    assert set(labels[close]) <= {"walk", *choreography.NEAR_ACTIONS}
+    assert np.isin(labels[close], choreography.NEAR_ACTIONS).mean() > 0.8
+    # the hands come closest: within a metre at times, within 1.1 m for a while
+    hands = [KINECT_V2.index(f"{p}{s}") for p in ("Hand", "HandTip") for s in ("Left", "Right")]
+    assert distance[:, hands].min() < 1.0
+    assert (distance[:, hands].min(axis=1) < 1.1).mean() > 0.05
+    # and still spends a good share of the take far out, seen whole
+    assert scene.full_body_required(joints).mean() > 0.25
+
+
+def test_far_stage_only_take_keeps_the_whole_body_in_view(library):
+    take = choreography.plan_take(library, np.random.default_rng([7, 2]), 60, near_time=0.0)
+    joints = retarget.kinect_joints(*library.fk.link_frames(take.pose))
+    assert take.notes["near_actions"] == 0
     assert scene.in_view(joints, margin=0.0).all()
-    optical = scene.to_colour_optical(joints)
-    assert optical[..., 2].min() >= 1.5 and optical[..., 2].max() <= 4.0
+    assert scene.full_body_required(joints).all()
+
+
+def test_view_rule_asks_for_the_upper_body_close_up_and_the_whole_body_far_out(library):
+    walk = mocap.load_clip("walk").sample([0.3])
+    pose = choreography.place(walk, np.pi, (0.0, 0.0))  # facing the camera
+    standing = retarget.kinect_joints(*library.fk.link_frames(pose))[0]
+    standing[..., :2] -= standing[scene.ROOT_JOINT, :2]
+
+    def at(x):
+        return standing + [x, 0.0, 0.0]
+
+    close, far, too_close = at(1.35), at(2.8), at(0.9)
+    assert scene.person_in_view(close) and scene.person_in_view(far)
+    assert not scene.in_images(close, 0.0)[list(scene.LEG_JOINTS)].all()  # feet below the image
+    assert scene.in_images(far, 0.0).all()
+    assert not scene.person_in_view(close, full_body=True)
+    assert not scene.person_in_view(too_close)  # the head above the image top
+    assert not scene.in_images(too_close, 0.0)[KINECT_V2.index("Head")]
+    assert scene.in_images(close, 0.0)[list(scene.UPPER_BODY)].all()
+    assert scene.person_in_view(at(2.5), full_body=True) and scene.full_body_required(at(2.5))
+    # Batched over frames, with the rule chosen by each frame's root.
+    assert scene.person_in_view(np.stack([close, far, too_close])).tolist() == [True, True, False]
+    # A hand 0.5 m from the lens is too close for the Kinect.
+    reaching = close.copy()
+    reaching[KINECT_V2.index("HandTipRight")] = scene.from_colour_optical(np.array([0, 0, 0.5]))
+    assert not scene.person_in_view(reaching)
 
 
 def test_skeleton_is_rigid_and_upright(joints, take):

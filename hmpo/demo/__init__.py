@@ -5,7 +5,8 @@ Watch-n-Patch-layout dataset that ``loaders.get_reader("demo", root)`` reads.
 One module per step: :mod:`~hmpo.demo.mocap` (clips and forward kinematics),
 :mod:`~hmpo.demo.retarget` (humanoid links -> Kinect v2 joints),
 :mod:`~hmpo.demo.choreography` (clips chained into takes),
-:mod:`~hmpo.demo.scene` (room, camera, stage), :mod:`~hmpo.demo.render`
+:mod:`~hmpo.demo.scene` (room, camera, the two stages and the view rule),
+:mod:`~hmpo.demo.render`
 (colour and depth frames) and :mod:`~hmpo.demo.build` (the dataset).
 
 The motion clips and the humanoid model are DeepMimic's, shipped in

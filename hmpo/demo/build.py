@@ -5,7 +5,13 @@ The result is a Watch-n-Patch dataset (one scene, ``office``) written through
 resolution, with the cameras in ``hmpo_cameras.json``; read it back with
 ``loaders.get_reader("demo", root)``. Each sequence is one person (a
 DeepMimic humanoid dressed as capsules) performing chained clips for
-``seconds`` at ``fps``; frame labels are the clip names.
+``seconds`` at ``fps``: about half the time at close range, across the table
+from the robot and within the Fetch arm's reach, the rest far from the camera,
+seen whole, or walking between the two (:mod:`hmpo.demo.choreography`); frame
+labels are the clip names. Every joint
+is recorded in every frame; those outside the depth camera's image (the legs
+at close range) are written as inferred (tracking state 1), as the Kinect
+reports them, the others as tracked.
 
 Builds are deterministic: sequence ``i`` draws from
 ``numpy.random.default_rng([seed, i])`` whatever the number of ``workers``, so
@@ -17,11 +23,12 @@ and code returns at once.
 
 Each worker process renders whole sequences with its own pybullet clients.
 Where the time goes, for one 300-frame sequence at ``scale=0.25`` (480x270
-colour, 128x106 depth) on one idle core, about 5.3 s in all: rendering 2.2 s
-(TinyRenderer draws only the person, 2.5 ms a picture, over the room drawn
-once; the depth-ordered compositing 1 ms a picture), writing 2.4 s (of which
-``body.mat``, SciPy writing 1800 MATLAB structs, is 1.8 s; JPEG and compressed
-depth MAT files the rest), planning the take and its forward kinematics 0.5 s.
+colour, 128x106 depth) on one core, about 3.8 s in all: rendering 2.0 s
+(TinyRenderer draws only the person, in a window around it, over the room
+drawn once: 3.5 ms a frame far out, 7 ms close up, colour and depth
+together), planning the take and its forward kinematics 0.5 s, writing the
+rest (``body.mat``, SciPy writing 1800 MATLAB structs, most of it; JPEG and
+compressed depth MAT files).
 """
 
 from __future__ import annotations
@@ -41,11 +48,11 @@ from pathlib import Path
 import numpy as np
 
 from hmpo.skeletons import KINECT_V2
-from loaders.sequence import TRACKED, Sequence
+from loaders.sequence import INFERRED, TRACKED, Sequence
 
 SCENE = "office"
 MARKER = "hmpo_demo.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the near stage (person within the robot's reach), inferred joints
 DEFAULT_ROOT = Path("data/demo")
 
 
@@ -149,7 +156,10 @@ def generate_sequence(
     fk, library, renderer = _worker_state(fps, scale)
     take = plan_take(library, np.random.default_rng([seed, index]), n_frames)
     link_pos, link_quat = fk.link_frames(take.pose)
-    skeleton = scene.to_colour_optical(kinect_joints(link_pos, link_quat))
+    joints = kinect_joints(link_pos, link_quat)
+    skeleton = scene.to_colour_optical(joints)
+    # The Kinect tracks from the depth image and reports the joints outside it as inferred.
+    tracking = np.where(scene.in_image(joints, "depth"), TRACKED, INFERRED).astype(np.int8)
     name = sequence_name(index)
     frames = np.arange(1, n_frames + 1, dtype=np.int64)
     sequence = Sequence(
@@ -161,7 +171,7 @@ def generate_sequence(
         colour_paths=[f"{SCENE}/{name}/rgbjpg/{f:04d}.jpg" for f in frames],
         depth_paths=[f"{SCENE}/{name}/depth/{f:04d}.mat" for f in frames],
         skeleton=skeleton,
-        tracking=np.full((n_frames, KINECT_V2.n_joints), TRACKED, dtype=np.int8),
+        tracking=tracking,
         labels=list(take.labels),
         notes={"plan_attempts": take.attempts, **take.notes},
     )

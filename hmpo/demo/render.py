@@ -14,7 +14,12 @@ shoes), not a stick figure. The room never moves, so by default it is
 rendered once per camera and every frame renders only the person and
 composites the two by depth: the same picture as rendering both together
 (TinyRenderer has no shadows or anti-aliasing that would couple them) in a
-quarter of the time.
+quarter of the time. The person is drawn only in the pixel window that its
+solids' bounding spheres can reach (:func:`window`; the whole picture when
+one touches the near clip plane), through the camera cropped to it: most of a
+TinyRenderer picture's cost is its size, and a person 3 m away fills a tenth
+of the image (up to half of it at close range). Cropping changes a few pixels
+in a million (rounding at the solids' edges).
 """
 
 from __future__ import annotations
@@ -232,6 +237,8 @@ class PersonModel:
         self._links = np.array([LINK[p.link] for p in PERSON])
         self._centres = np.array([p.centre for p in PERSON])
         self._axes = np.stack([_AXIS_QUAT[p.axis] for p in PERSON])
+        self.radii = np.array([_bounding_radius(p) for p in PERSON])
+        self.positions = np.zeros((len(PERSON), 3))  # world centres of the solids
         self.bodies = []
         for part in PERSON:
             shape = _visual_shape(
@@ -261,6 +268,53 @@ class PersonModel:
         orientations = quat.multiply(q, self._axes)
         for body, p, o in zip(self.bodies, positions.tolist(), orientations.tolist(), strict=True):
             pybullet.resetBasePositionAndOrientation(body, p, o, physicsClientId=self.client)
+        self.positions = positions
+
+
+def _bounding_radius(part: Part) -> float:
+    """Radius of a sphere about the solid's centre that holds all of it."""
+    if part.kind == "capsule":
+        return part.size[0] + part.size[1] / 2
+    if part.kind == "sphere":
+        return part.size[0]
+    return float(np.linalg.norm(part.size))
+
+
+def window(
+    camera: PinholeCamera,
+    world_from_optical: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    pad: int = 2,
+    near: float = NEAR,
+) -> tuple[int, int, int, int] | None:
+    """Pixel window (x0, y0, width, height) holding the image of spheres around world
+    ``centres``, ``pad`` pixels larger on every side and clipped to the image; None when
+    a sphere reaches the near clip plane (then draw it all), (0, 0, 0, 0) when none is seen.
+
+    On the box [x - r, x + r] x [z - r, z + r] holding a sphere (z - r > 0), x / z takes
+    its extremes at the corners: the window of those holds the sphere's image.
+    """
+    optical = (np.asarray(centres, dtype=np.float64) - world_from_optical[:3, 3]) @ (
+        world_from_optical[:3, :3]
+    )
+    r = np.asarray(radii, dtype=np.float64)
+    z_lo, z_hi = optical[:, 2] - r, optical[:, 2] + r
+    if (z_lo <= near).any():
+        return None
+    bounds = []
+    axes = ((0, camera.fx, camera.cx, camera.width), (1, camera.fy, camera.cy, camera.height))
+    for axis, f, c, size in axes:
+        lo, hi = optical[:, axis] - r, optical[:, axis] + r
+        ratios = np.stack([lo / z_lo, lo / z_hi, hi / z_lo, hi / z_hi])
+        first = int(np.floor(f * ratios.min() + c)) - pad
+        last = int(np.ceil(f * ratios.max() + c)) + pad
+        first, last = max(first, 0), min(last, size - 1)
+        if last < first:
+            return 0, 0, 0, 0
+        bounds.append((first, last - first + 1))
+    (x0, w), (y0, h) = bounds
+    return x0, y0, w, h
 
 
 def kinect_cameras(scale: float) -> tuple[PinholeCamera, PinholeCamera]:
@@ -271,6 +325,7 @@ def kinect_cameras(scale: float) -> tuple[PinholeCamera, PinholeCamera]:
 @dataclass
 class _View:
     camera: PinholeCamera
+    pose: np.ndarray  # world_from_optical
     view: list[float]
     projection: list[float]
     background_rgb: np.ndarray | None = None
@@ -295,14 +350,18 @@ class SceneRenderer:
         self.colour_camera, self.depth_camera = kinect_cameras(scale)
         self.composite = composite
         boxes = scene.room() if boxes is None else boxes
+        colour_pose = scene.world_from_colour()
+        depth_pose = scene.world_from_depth(depth_to_colour)
         self._colour = _View(
             self.colour_camera,
-            view_matrix(scene.world_from_colour()),
+            colour_pose,
+            view_matrix(colour_pose),
             projection_matrix(self.colour_camera),
         )
         self._depth = _View(
             self.depth_camera,
-            view_matrix(scene.world_from_depth(depth_to_colour)),
+            depth_pose,
+            view_matrix(depth_pose),
             projection_matrix(self.depth_camera),
         )
         self.client = pybullet.connect(pybullet.DIRECT)
@@ -318,27 +377,44 @@ class SceneRenderer:
             add_room(self.client, boxes)
         self.person = PersonModel(self.client, appearance)
 
-    def _draw(self, client: int, v: _View) -> tuple[np.ndarray, np.ndarray]:
+    def _draw(
+        self, client: int, v: _View, camera: PinholeCamera | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Colour and z-buffer of the view, or of the part of it that ``camera`` (the
+        view's camera cropped) sees."""
+        projection = v.projection if camera is None else projection_matrix(camera)
+        camera = camera or v.camera
         _, _, rgba, z, _ = pybullet.getCameraImage(
-            v.camera.width,
-            v.camera.height,
+            camera.width,
+            camera.height,
             v.view,
-            v.projection,
+            projection,
             renderer=pybullet.ER_TINY_RENDERER,
             flags=pybullet.ER_NO_SEGMENTATION_MASK,
             physicsClientId=client,
             **LIGHT,
         )
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(v.camera.height, v.camera.width, 4)
-        z = np.asarray(z, dtype=np.float32).reshape(v.camera.height, v.camera.width)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)
+        z = np.asarray(z, dtype=np.float32).reshape(camera.height, camera.width)
         return rgba[..., :3], z
 
     def _frame(self, v: _View) -> tuple[np.ndarray, np.ndarray]:
-        rgb, z = self._draw(self.client, v)
-        if self.composite:
-            front = z < v.background_z
-            rgb = np.where(front[..., None], rgb, v.background_rgb)
-            z = np.where(front, z, v.background_z)
+        if not self.composite:
+            return self._draw(self.client, v)
+        # Over the room, only the window the person's image can reach is drawn: most of
+        # a TinyRenderer picture's cost is its size, not the few solids in it.
+        box = window(v.camera, v.pose, self.person.positions, self.person.radii)
+        rgb, z = v.background_rgb.copy(), v.background_z.copy()
+        if box is None:
+            box = (0, 0, v.camera.width, v.camera.height)
+        x0, y0, w, h = box
+        if w == 0 or h == 0:
+            return rgb, z
+        person_rgb, person_z = self._draw(self.client, v, v.camera.cropped(x0, y0, w, h))
+        rows, cols = slice(y0, y0 + h), slice(x0, x0 + w)
+        front = person_z < z[rows, cols]
+        rgb[rows, cols] = np.where(front[..., None], person_rgb, rgb[rows, cols])
+        z[rows, cols] = np.where(front, person_z, z[rows, cols])
         return rgb, z
 
     def render(self, link_pos: np.ndarray, link_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -3,12 +3,34 @@
 World frame: z up, the floor at z = 0, the origin on the floor straight below
 the colour camera, x the camera's horizontal viewing direction, y to its left.
 The Kinect stands where the Fetch head camera is with the torso down (about
-1.05 m up), pitched slightly down so that a person 2-4 m away is seen head to
-feet. The person's root stays on the *stage*, a trapezoid of floor in front of
-the camera, narrow enough that a walking body stays inside the depth camera's
-(narrower) field of view. The furniture stands behind and beside the stage;
-:func:`in_view` also keeps joints out of it (with a margin for the limbs'
-thickness), so the person never walks through the desk.
+1.05 m up; the robot's base_link origin is some 0.17 m behind it on the
+floor), pitched slightly down so that a person 2-4 m away is seen head to
+feet.
+
+The person's root stays on one of two *stages*, trapezoids of floor in front
+of the camera, narrow enough that the body stays inside the depth camera's
+(narrower) horizontal field of view:
+
+- the **far** stage, 2.4-3.5 m out, where the whole body is seen;
+- the **near** stage, 1.15-1.55 m out (a lunge carries the root to about
+  1.05 m), across the table from the robot, where the hands and, during kicks
+  and punches, the limbs come within 0.8-1.2 m of the camera, inside the
+  Fetch arm's reach. A whole body does not fit the colour image there (54
+  degrees vertically), so only the joints at or above the hips
+  (:data:`UPPER_BODY`) must be in view; the legs may leave the image bottom,
+  and the skeleton still records them, as a Kinect reports inferred joints.
+  The image's top edge bounds the stage: it passes 1.45 m up at 1 m out, and
+  the head is 1.5 m up.
+
+:func:`person_in_view` is the rule a pose must keep, frame by frame: a frame
+whose root stands at least :data:`FULL_BODY_X` out (the far stage's near edge)
+must show every joint in both Kinect images and 1.5-4 m away
+(:data:`PERSON_DEPTH_RANGE`); a closer frame must show the upper body and keep
+every joint 0.6-4 m away (:data:`NEAR_DEPTH_RANGE`; the Kinect v2 measures from
+0.5 m). Every joint, seen or not, keeps clear of the furniture, which stands
+behind and beside the far stage (with a margin for the limbs' thickness), so
+the person never walks through the desk. :func:`in_view` is the per-point test
+underneath.
 """
 
 from __future__ import annotations
@@ -19,14 +41,29 @@ from dataclasses import dataclass
 import numpy as np
 
 from hmpo.camera import KINECT_V2_DEPTH_TO_COLOUR, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+from hmpo.skeletons import KINECT_V2
 
 CAMERA_HEIGHT = 1.05  # m: Fetch head camera at torso height 0
 CAMERA_PITCH_DEG = 5.0  # looking slightly down
 
-STAGE_X = (2.4, 3.5)  # m in front of the camera, for the person's root
+FAR, NEAR = "far", "near"  # the two stages
+STAGE_X = (2.4, 3.5)  # m in front of the camera, for the person's root on the far stage
+NEAR_STAGE_X = (1.15, 1.55)  # m, the near stage: across the table from the robot
+STAGES = {FAR: STAGE_X, NEAR: NEAR_STAGE_X}
 STAGE_HALF_ANGLE_DEG = 32.0  # the depth camera sees +-35 degrees
 STAGE_BODY_MARGIN = 0.45  # m: arms and legs around the root (walking)
-PERSON_DEPTH_RANGE = (1.5, 4.0)  # m along the optical axis, for every joint
+FULL_BODY_X = STAGE_X[0]  # m: a root at least this far out must show the whole body
+PERSON_DEPTH_RANGE = (1.5, 4.0)  # m along the optical axis, every joint of a far frame
+NEAR_DEPTH_RANGE = (0.6, 4.0)  # m, every joint of a closer frame (Kinect v2: 0.5 m and up)
+
+# Joints that must be in view at close range: the hips and everything above them.
+LEG_JOINTS = tuple(
+    KINECT_V2.index(f"{part}{side}")
+    for side in ("Left", "Right")
+    for part in ("Knee", "Ankle", "Foot")
+)
+UPPER_BODY = tuple(j for j in range(KINECT_V2.n_joints) if j not in LEG_JOINTS)
+ROOT_JOINT = KINECT_V2.index("SpineBase")  # the humanoid's root link origin
 
 
 @dataclass(frozen=True)
@@ -123,8 +160,7 @@ _FURNITURE = [box for box in room() if box.furniture]
 _FURNITURE_X0 = min(box.centre[0] - max(box.half_extents[:2]) for box in _FURNITURE)
 
 
-def world_from_colour() -> np.ndarray:
-    """4x4 pose of the colour camera's optical frame (x right, y down, z forward) in the world."""
+def _world_from_colour() -> np.ndarray:
     p = math.radians(CAMERA_PITCH_DEG)
     z = np.array([math.cos(p), 0.0, -math.sin(p)])
     x = np.array([0.0, -1.0, 0.0])
@@ -133,6 +169,14 @@ def world_from_colour() -> np.ndarray:
     pose[:3, :3] = np.stack([x, y, z], axis=1)
     pose[:3, 3] = (0.0, 0.0, CAMERA_HEIGHT)
     return pose
+
+
+_WORLD_FROM_COLOUR = _world_from_colour()
+
+
+def world_from_colour() -> np.ndarray:
+    """4x4 pose of the colour camera's optical frame (x right, y down, z forward) in the world."""
+    return _WORLD_FROM_COLOUR.copy()
 
 
 def world_from_depth(depth_to_colour: np.ndarray) -> np.ndarray:
@@ -148,23 +192,74 @@ def world_from_depth(depth_to_colour: np.ndarray) -> np.ndarray:
 
 
 def stage_half_width(x: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Half width (m) of the stage at distance ``x`` less ``margin``."""
+    """Half width (m) of a stage at distance ``x`` less ``margin`` (both stages alike)."""
     tan = math.tan(math.radians(STAGE_HALF_ANGLE_DEG))
     return np.asarray(x, dtype=np.float64) * tan - STAGE_BODY_MARGIN - margin
 
 
-def inside_stage(xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Whether (..., 2) floor points are on the stage, at least ``margin`` from its edges."""
+def inside_stage(xy: np.ndarray, margin: float = 0.0, stage: str = FAR) -> np.ndarray:
+    """Whether (..., 2) floor points are on ``stage``, at least ``margin`` from its edges."""
     xy = np.asarray(xy, dtype=np.float64)
     x, y = xy[..., 0], xy[..., 1]
-    return (
-        (x >= STAGE_X[0] + margin)
-        & (x <= STAGE_X[1] - margin)
-        & (np.abs(y) <= stage_half_width(x, margin))
-    )
+    x0, x1 = STAGES[stage]
+    return (x >= x0 + margin) & (x <= x1 - margin) & (np.abs(y) <= stage_half_width(x, margin))
 
 
 FURNITURE_CLEARANCE = 0.12  # m between a joint and furniture: limbs are 5-10 cm thick
+
+
+def clear_of_furniture(points_world: np.ndarray) -> np.ndarray:
+    """Whether (..., 3) world points keep :data:`FURNITURE_CLEARANCE` from every piece."""
+    points = np.asarray(points_world, dtype=np.float64)
+    ok = np.ones(points.shape[:-1], dtype=bool)
+    # Everything stands at the back of the room: test the boxes only for points there.
+    back = points[..., 0] >= _FURNITURE_X0 - FURNITURE_CLEARANCE
+    if back.any():
+        candidates = points[back]
+        hit = np.zeros(len(candidates), dtype=bool)
+        for box in _FURNITURE:
+            hit |= box.contains(candidates, FURNITURE_CLEARANCE)
+        ok[back] = ~hit
+    return ok
+
+
+def in_image(
+    points_world: np.ndarray,
+    stream: str,
+    margin: float = 0.0,
+    depth_to_colour: np.ndarray = KINECT_V2_DEPTH_TO_COLOUR,
+) -> np.ndarray:
+    """Whether (..., 3) world points project into the ``stream`` ("colour" or "depth")
+    image of the Kinect, ``margin`` (a fraction of the image size) inside its borders.
+
+    Pixel centres are at integers, as in :meth:`hmpo.camera.PinholeCamera.contains`:
+    with no margin this is ``contains``, whatever size the camera is scaled to.
+    """
+    if stream == "colour":
+        pose, camera = world_from_colour(), WATCHNPATCH_COLOUR
+    elif stream == "depth":
+        pose, camera = world_from_depth(depth_to_colour), WATCHNPATCH_DEPTH
+    else:
+        raise ValueError(f"unknown stream {stream!r}")
+    optical = (np.asarray(points_world, dtype=np.float64) - pose[:3, 3]) @ pose[:3, :3]
+    uv, _ = camera.project(optical)
+    u, v = uv[..., 0] + 0.5, uv[..., 1] + 0.5  # from the image's corner
+    w, h = camera.width, camera.height
+    with np.errstate(invalid="ignore"):
+        return (
+            (u >= margin * w) & (u < (1 - margin) * w) & (v >= margin * h) & (v < (1 - margin) * h)
+        )
+
+
+def in_images(
+    points_world: np.ndarray,
+    margin: float = 0.03,
+    depth_to_colour: np.ndarray = KINECT_V2_DEPTH_TO_COLOUR,
+) -> np.ndarray:
+    """Whether (..., 3) world points project into both Kinect images, ``margin`` inside."""
+    return in_image(points_world, "colour", margin, depth_to_colour) & in_image(
+        points_world, "depth", margin, depth_to_colour
+    )
 
 
 def in_view(
@@ -178,35 +273,57 @@ def in_view(
     ``margin`` is a fraction of the image size kept free at every border;
     ``depth_range`` bounds the distance along the colour camera's optical axis.
     """
-    points = np.asarray(points_world, dtype=np.float64)
-    ok = np.ones(points.shape[:-1], dtype=bool)
-    # Everything stands at the back of the room: test the boxes only for points there.
-    near = points[..., 0] >= _FURNITURE_X0 - FURNITURE_CLEARANCE
-    if near.any():
-        candidates = points[near]
-        hit = np.zeros(len(candidates), dtype=bool)
-        for box in _FURNITURE:
-            hit |= box.contains(candidates, FURNITURE_CLEARANCE)
-        ok[near] = ~hit
-    for pose, camera in (
-        (world_from_colour(), WATCHNPATCH_COLOUR),
-        (world_from_depth(depth_to_colour), WATCHNPATCH_DEPTH),
-    ):
-        optical = (points - pose[:3, 3]) @ pose[:3, :3]
-        uv, z = camera.project(optical)
-        with np.errstate(invalid="ignore"):
-            ok &= (uv[..., 0] >= margin * camera.width) & (
-                uv[..., 0] <= (1 - margin) * camera.width
-            )
-            ok &= (uv[..., 1] >= margin * camera.height) & (
-                uv[..., 1] <= (1 - margin) * camera.height
-            )
-        if camera is WATCHNPATCH_COLOUR:
-            ok &= (z >= depth_range[0]) & (z <= depth_range[1])
-    return ok
+    z = to_colour_optical(points_world)[..., 2]
+    return (
+        clear_of_furniture(points_world)
+        & in_images(points_world, margin, depth_to_colour)
+        & (z >= depth_range[0])
+        & (z <= depth_range[1])
+    )
+
+
+def full_body_required(joints_world: np.ndarray) -> np.ndarray:
+    """(...,) whether poses (..., 25, 3) stand far enough out to be seen whole."""
+    return np.asarray(joints_world, dtype=np.float64)[..., ROOT_JOINT, 0] >= FULL_BODY_X
+
+
+def person_in_view(
+    joints_world: np.ndarray,
+    margin: float = 0.0,
+    depth_range: tuple[float, float] = PERSON_DEPTH_RANGE,
+    near_depth_range: tuple[float, float] = NEAR_DEPTH_RANGE,
+    full_body: np.ndarray | bool | None = None,
+    depth_to_colour: np.ndarray = KINECT_V2_DEPTH_TO_COLOUR,
+) -> np.ndarray:
+    """(...,) whether each pose (..., 25, 3) keeps the demo's view rule (module docs).
+
+    A pose that needs its ``full_body`` (by default: its root at least
+    :data:`FULL_BODY_X` out) has every joint in both images, ``margin``
+    inside, and within ``depth_range``; any other has the :data:`UPPER_BODY`
+    joints in both images, ``margin`` inside, and every joint within
+    ``near_depth_range``. Every joint keeps clear of the furniture.
+    """
+    joints = np.asarray(joints_world, dtype=np.float64)
+    whole = full_body_required(joints) if full_body is None else full_body
+    whole = np.broadcast_to(np.asarray(whole, dtype=bool), joints.shape[:-2])[..., None]
+    z = to_colour_optical(joints)[..., 2]
+    lo = np.where(whole, depth_range[0], near_depth_range[0])
+    hi = np.where(whole, depth_range[1], near_depth_range[1])
+    upper = np.zeros(joints.shape[-2], dtype=bool)
+    upper[list(UPPER_BODY)] = True
+    needed = whole | upper
+    seen = in_images(joints, margin, depth_to_colour) | ~needed
+    ok = seen & clear_of_furniture(joints) & (z >= lo) & (z <= hi)
+    return ok.all(axis=-1)
 
 
 def to_colour_optical(points_world: np.ndarray) -> np.ndarray:
     """World points (..., 3) in the colour camera's optical frame."""
     pose = world_from_colour()
     return (np.asarray(points_world, dtype=np.float64) - pose[:3, 3]) @ pose[:3, :3]
+
+
+def from_colour_optical(points_optical: np.ndarray) -> np.ndarray:
+    """Colour optical-frame points (..., 3) in the world (the inverse of :func:`to_colour_optical`)."""
+    pose = world_from_colour()
+    return np.asarray(points_optical, dtype=np.float64) @ pose[:3, :3].T + pose[:3, 3]
