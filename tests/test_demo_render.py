@@ -147,23 +147,64 @@ def test_depth_camera_sits_at_the_depth_to_colour_offset():
     assert np.isclose(np.linalg.norm(KINECT_V2_DEPTH_TO_COLOUR), 0.0569, atol=1e-3)
 
 
-@pytest.fixture(scope="module")
-def standing_person():
-    """Link frames of a walking pose, 2.8 m in front of the camera, facing it."""
+def _person(clip: str, t: float, xy: tuple[float, float]):
+    """Link frames of a clip's pose at ``t`` placed at ``xy``, facing the camera."""
     with mocap.HumanoidFK() as fk:
-        clip_pose = mocap.load_clip("walk").sample([0.3])
-        world = place(clip_pose, np.pi, (2.8, 0.3))
+        world = place(mocap.load_clip(clip).sample([t]), np.pi, xy)
         pos, orn = fk.link_frames(world)
     return pos[0], orn[0]
 
 
-def test_compositing_over_the_room_equals_rendering_both(standing_person):
+@pytest.fixture(scope="module")
+def standing_person():
+    """Link frames of a walking pose, 2.8 m in front of the camera, facing it."""
+    return _person("walk", 0.3, (2.8, 0.3))
+
+
+@pytest.fixture(scope="module")
+def kicking_person():
+    """A kick 1.3 m in front of the camera, within the robot's reach: legs below the image."""
+    return _person("kick", 0.7, (1.3, -0.1))
+
+
+@pytest.mark.parametrize("who", ["standing_person", "kicking_person"])
+def test_compositing_over_the_room_equals_rendering_both(who, request):
+    person = request.getfixturevalue(who)
     with render.SceneRenderer(0.25) as fast, render.SceneRenderer(0.25, composite=False) as full:
-        rgb_a, depth_a = fast.render(*standing_person)
-        rgb_b, depth_b = full.render(*standing_person)
+        rgb_a, depth_a = fast.render(*person)
+        rgb_b, depth_b = full.render(*person)
+        room_rgb, _ = full.render(np.tile([0.0, 0.0, -50.0], (15, 1)), person[1])
+        # The person is drawn only in a window around its solids: smaller than the
+        # image far out, and holding every pixel of its image.
+        box = render.window(
+            fast.colour_camera, scene.world_from_colour(), fast.person.positions, fast.person.radii
+        )
+    x0, y0, w, h = box
+    silhouette = np.any(rgb_b != room_rgb, axis=2)
+    rows, cols = np.nonzero(silhouette)
+    assert len(rows) > 500
+    assert x0 <= cols.min() and cols.max() < x0 + w and y0 <= rows.min() and rows.max() < y0 + h
+    if who == "standing_person":
+        assert w * h < 0.25 * silhouette.size
     differ = np.any(rgb_a != rgb_b, axis=2)
     assert differ.mean() < 0.002
     assert np.mean(np.abs(depth_a - depth_b) > 1e-3) < 0.002
+
+
+def test_window_bounds_a_sphere_and_gives_up_at_the_near_plane():
+    camera = WATCHNPATCH_COLOUR.scaled(0.25)
+    pose = scene.world_from_colour()
+    for point in POINTS:
+        centre = pose[:3, :3] @ point + pose[:3, 3]
+        x0, y0, w, h = render.window(camera, pose, centre[None], np.array([0.2]), pad=0)
+        ids, seg, _ = render_spheres(camera, pose, [point], 0.2)
+        rows, cols = np.nonzero(seg == ids[0])
+        assert x0 <= cols.min() and cols.max() < x0 + w and y0 <= rows.min() and rows.max() < y0 + h
+        assert w < 1.5 * (np.ptp(cols) + 1) and h < 1.5 * (np.ptp(rows) + 1)  # not much more
+    behind = pose[:3, :3] @ np.array([0.0, 0.0, -2.0]) + pose[:3, 3]
+    assert render.window(camera, pose, behind[None], np.array([0.2])) is None
+    aside = pose[:3, :3] @ np.array([30.0, 0.0, 2.0]) + pose[:3, 3]
+    assert render.window(camera, pose, aside[None], np.array([0.2])) == (0, 0, 0, 0)
 
 
 def test_person_is_a_solid_body_where_its_joints_project(standing_person):
