@@ -202,8 +202,7 @@ def plot_separation(path: Path, tasks, curves) -> Path:
 
 
 def plot_occlusion(path: Path, curves, results: dict) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.8))
+    fig, ax = _plt().subplots(figsize=(7, 3.8))
     for i, (name, cs) in enumerate(curves.items()):
         grid = np.arange(0.0, max(c.frame_times[-1] for c in cs) + 1e-9, 0.2)
         stack = np.full((len(cs), len(grid)), np.nan)
@@ -214,32 +213,29 @@ def plot_occlusion(path: Path, curves, results: dict) -> Path:
             mean = np.nanmean(stack, axis=0)
         label = f"{name} ({_f(results['configs'][name]['occluded_share'], 3)})"
         ax.plot(grid, mean, label=label, **_style(name, i))
-    ax.set_xlabel("task time (s)")
-    ax.set_ylabel("share of the person's joints hidden")
-    ax.set_title("Occlusion by the arm over time (mean over tasks)", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    labels = ("task time (s)", "share of the person's joints hidden")
+    return _save_axes(fig, ax, path, labels, "Occlusion by the arm over time (mean over tasks)")
 
 
 def plot_error(path: Path, results: dict) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 3.8))
+    fig, ax = _plt().subplots(figsize=(6, 3.8))
     h = results["horizons_s"]
     for i, (name, s) in enumerate(results["configs"].items()):
         ys = [np.nan if v is None else v for v in s["pred_err_cm_by_horizon"]]
         ax.plot(h, ys, marker="o", ms=3, label=name, **_style(name, i))
-    ax.set_xlabel("prediction time (s)")
-    ax.set_ylabel("error along the executed motion (cm)")
-    ax.set_title("Prediction error inside the loop", fontsize=9)
+    labels = ("prediction time (s)", "error along the executed motion (cm)")
+    return _save_axes(fig, ax, path, labels, "Prediction error inside the loop")
+
+
+def _save_axes(fig, ax, path: Path, labels: tuple[str, str], title: str) -> Path:
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 

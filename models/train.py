@@ -229,6 +229,13 @@ def train_run(
             log(msg)
 
     ckpt = load_checkpoint(ckpt_path)
+    if ckpt is not None and _only_data_changed(ckpt["identity"], identity):
+        # The manifests were rebuilt (e.g. a new demo build): keep the old run beside, retrain.
+        stale = out.with_name(f"{out.name}.data-{ckpt['identity']['source']}")
+        if rank == 0 and not stale.exists():
+            os.replace(out, stale)
+        say(f"train: {out}: its data changed since that run; kept it as {stale.name}, retraining")
+        ckpt = None
     if ckpt is not None and ckpt["identity"] != identity:
         raise ValueError(
             f"{ckpt_path} belongs to another run ({ckpt['identity']} != {identity}); "
@@ -340,6 +347,11 @@ def _summary(history: list[dict], data: _Data, rss: float) -> dict:
         "cached_features": data.cached,
         "n_train": data.n_train,
     }
+
+
+def _only_data_changed(old: dict, new: dict) -> bool:
+    same = all(old.get(k) == new.get(k) for k in ("config", "variant", "fold"))
+    return same and old.get("source") != new.get("source")
 
 
 def load_trained(out_dir: str | os.PathLike, config: Config, variant: str) -> HMPONet:

@@ -76,6 +76,20 @@ def test_resume_gives_identical_weights(tmp_path, trainable):
         _run(tmp_path, "straight", load_config("tiny", {"train.lr": 0.1}))
 
 
+def test_rebuilt_data_retrains_and_keeps_the_old_run(tmp_path):
+    config = load_config("tiny", {"train.epochs": 1})
+    out = tmp_path / "run"
+    train_run("synthetic:40", config, "hmpo", 0, out, "cpu", tmp_path / "cache", log=_quiet)
+    old = load_checkpoint(out / CHECKPOINT)
+    summary = train_run(
+        "synthetic:48", config, "hmpo", 0, out, "cpu", tmp_path / "cache", log=_quiet
+    )
+    assert not summary.get("resumed")
+    kept = out.with_name(f"run.data-{old['identity']['source']}")
+    assert load_checkpoint(kept / CHECKPOINT)["identity"] == old["identity"]
+    assert load_checkpoint(out / CHECKPOINT)["identity"]["source"] != old["identity"]["source"]
+
+
 @pytest.mark.parametrize("variant", ["baseline", "hmpo"])
 def test_torchrun_two_cpu_processes(tmp_path, variant):
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
