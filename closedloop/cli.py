@@ -17,7 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--manifests", required=True, help="an augmented manifest folder")
     p.add_argument("--config", default="demo", help="predictor config (models/configs)")
     p.add_argument("--out", default="runs/plan_eval")
-    p.add_argument("--tasks", type=int, default=12, help="number of seeded tasks")
+    p.add_argument("--tasks", type=int, default=48, help="number of seeded tasks")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--configs",

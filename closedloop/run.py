@@ -98,7 +98,7 @@ def plan_eval(
     manifests: str | os.PathLike,
     config_name: str = "demo",
     out: str | os.PathLike = "runs/plan_eval",
-    n_tasks: int = 12,
+    n_tasks: int = 48,
     seed: int = 0,
     configs: list[str] | None = None,
     folds: tuple[int, ...] | None = None,

@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--manifests", type=Path, default=Path("data/manifests/demo"))
     parser.add_argument("--runs", type=Path, default=Path("runs/demo"))
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--tasks", type=int, default=16, help="closed-loop tasks")
+    parser.add_argument("--tasks", type=int, default=48, help="closed-loop tasks")
     args = parser.parse_args(argv)
 
     from closedloop.cli import main as plan_eval_main
