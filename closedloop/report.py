@@ -246,6 +246,14 @@ def _pick_task(curves) -> int:
     return int(np.argmax(gain))
 
 
+def _at_size(image: np.ndarray, camera, interpolation=cv2.INTER_NEAREST) -> np.ndarray:
+    # The figure composites whole frames; a dataset whose files are smaller or larger than
+    # its camera (test fixtures) is drawn resampled rather than failing the whole report.
+    if image.shape[:2] == (camera.height, camera.width):
+        return image
+    return cv2.resize(image, (camera.width, camera.height), interpolation=interpolation)
+
+
 def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 5) -> Path | None:
     """Baseline (top) and HMPO (bottom) over the same head-camera frames of one task, each
     with its whole gripper path projected (red: baseline, blue: HMPO) and the true joints
@@ -264,8 +272,8 @@ def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 
         tiles = []
         for p in picks:
             frame, q = int(c.frames[p]), c.q_full[p]
-            img = dataset.raw_frame(frame, "colour")
-            depth = dataset.raw_frame(frame, "depth")
+            img = _at_size(dataset.raw_frame(frame, "colour"), cam, cv2.INTER_AREA)
+            depth = _at_size(dataset.raw_frame(frame, "depth"), dataset.depth_camera)
             view = renderer.render_frame(
                 q, img, depth, cam, dataset.depth_camera, dataset.depth_to_colour,
                 skeleton=dataset.index.skeleton[frame].astype(np.float64),

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dataset_fixtures import build_utkinect
 
 from closedloop.configs import BY_NAME, get_configs
 from closedloop.metrics import (
@@ -297,3 +298,26 @@ def test_make_plan_eval_passes_its_variables():
 def test_unknown_configuration_is_named():
     with pytest.raises(ValueError, match="nope"):
         get_configs(["hmpo", "nope"])
+
+
+def test_plan_eval_on_a_utkinect_dataset(tmp_path):
+    """Any augmented dataset: UTKinect-Action3D's layout, 20 Kinect v1 joints, 640x480."""
+    from closedloop.cli import main
+
+    root = tmp_path / "utkinect"
+    build_utkinect(root, names=("s01_e01", "s02_e01", "s03_e01"), n=400, images=True)
+    manifests = tmp_path / "manifests"
+    assert run_job(JobSpec("utkinect", str(root), str(manifests)), executor="serial").ok
+    out = tmp_path / "plan_eval"
+    args = [
+        "--manifests", str(manifests), "--config", "tiny", "--set", "eval.folds=[0]",
+        "--tasks", "1", "--candidates", "2", "--configs", "baseline,hmpo", "--out", str(out),
+        "--train-root", str(tmp_path / "train"), "--cache-dir", str(tmp_path / "cache"),
+    ]  # fmt: skip
+    assert main(args) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["dataset"] == "utkinect"
+    hmpo, base = results["configs"]["hmpo"], results["configs"]["baseline"]
+    assert hmpo["episodes"] == base["episodes"] == 1
+    assert np.isfinite(hmpo["pred_err_cm"]) and np.isfinite(base["min_separation_m"])
+    assert (out / "trajectory_pair.png").stat().st_size > 5_000
