@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from closedloop.tasks import BODY_RADIUS, Task, straight_motion
+from pipeline.actions import ActionKinds
+from pipeline.labels import is_occluded
 from planner.checks import check_trajectory, sample_distances
 from planner.human import HumanPrediction
 from planner.kinematics import ArmModel
@@ -96,6 +98,41 @@ def prediction_errors(
     return out
 
 
+class ActionTargets:
+    """The action a frame shows inside the loop: its recorded label, turned into
+    ``occluded`` by the paper's rule (section 4.2, :mod:`pipeline.labels`) on the occlusion
+    the loop's own arm causes; -1 for unlabelled frames."""
+
+    def __init__(self, dataset) -> None:
+        ix = dataset.index
+        info = ix.info
+        k = info["action_kinds"]
+        self.kinds = ActionKinds(
+            str(info["dataset"]), tuple(k["whole_body"]), tuple(k["hand"]), k["other"],
+            k["unlabelled"], k.get("occluded_label", "occluded"),
+        )  # fmt: skip
+        params = info["stages"]["occlusion"]["params"]
+        self.hand_joints = list(params["hand_joints"])
+        self.threshold = int(params["whole_body_threshold"])
+        self.classes = list(dataset.classes)
+        self.occluded = int(dataset.occluded_index)
+        self.label = ix.label_original[ix.frame_rows[:, 0]]
+
+    def __call__(self, frame: int, states: np.ndarray) -> int:
+        label = int(self.label[frame])
+        if label < 0:
+            return -1
+        kind = self.kinds.kind(self.classes[label])
+        hidden = is_occluded([kind], np.asarray(states)[None], self.hand_joints, self.threshold)
+        return self.occluded if hidden[0] else label
+
+
+def action_hits(predicted: list[int | None], targets: list[int]) -> tuple[int, int]:
+    """(correct, counted) over cycles with both a prediction and a labelled target."""
+    pairs = [(p, t) for p, t in zip(predicted, targets, strict=True) if p is not None and t >= 0]
+    return sum(p == t for p, t in pairs), len(pairs)
+
+
 @dataclass
 class EpisodeCurves:
     """Time series of one episode, for the plots."""
@@ -115,9 +152,12 @@ def episode_metrics(
     model: ArmModel,
     states_at,
     max_gap: float,
+    actions: list[int | None] | None = None,
+    targets: ActionTargets | None = None,
 ) -> tuple[dict, EpisodeCurves]:
     """Metrics of one executed task. ``states_at(frame, q_full) -> (J,)`` gives the
-    renderer's joint states (the loop's camera, so cached renders are reused)."""
+    renderer's joint states (the loop's camera, so cached renders are reused); ``actions``
+    the predictor's class at each cycle, scored against ``targets``."""
     scene = task.scene
     traj = loop.trajectory
     n = int(round(scene.duration / SAMPLE_DT)) + 1
@@ -143,7 +183,12 @@ def episode_metrics(
     err = prediction_errors(loop.predictions, task.truth_times, task.truth, max_gap)
     replan = latency(loop.replan_ms)
     perceive = latency(loop.perceive_ms)
-    conf_hidden, conf_seen = _confidence_split(loop, states_at, task, model)
+    cycle_frames, cycle_states = _cycle_states(loop, states_at, task, model)
+    conf_hidden, conf_seen = _confidence_split(loop, cycle_states)
+    hits, counted = 0, 0
+    if actions is not None and targets is not None:
+        wanted = [targets(f, st) for f, st in zip(cycle_frames, cycle_states, strict=True)]
+        hits, counted = action_hits(actions, wanted)
     metrics = {
         "task": task.number,
         "collision": bool(check.human_collision),
@@ -167,6 +212,8 @@ def episode_metrics(
         "limits_ok": bool(check.limits_ok),
         "goal_error_m": float(np.linalg.norm(grip[-1] - scene.goal_xyz)),
         "cycles": len(loop.cycle_times),
+        "action_hits": hits,
+        "action_counted": counted,
     }
     curves = EpisodeCurves(t, sep, grip, frame_times, hidden, frames, q_frames)
     return metrics, curves
@@ -178,13 +225,22 @@ def _nanmean0(err: np.ndarray) -> np.ndarray:
         return np.where(counts > 0, np.nansum(err, axis=0) / np.maximum(counts, 1), np.nan)
 
 
-def _confidence_split(loop: LoopResult, states_at, task: Task, model: ArmModel):
-    """Mean current-time confidence the predictor gave the joints the arm hid, and the rest."""
-    hid, seen = [], []
-    for t, p in zip(loop.cycle_times, loop.predictions, strict=True):
+def _cycle_states(loop: LoopResult, states_at, task: Task, model: ArmModel):
+    """The frame seen at each cycle and its joint states with the arm where it was."""
+    frames, states = [], []
+    for t in loop.cycle_times:
         i = int(np.argmin(np.abs(task.truth_times - t)))
         q = model.full(loop.trajectory.at(np.array([t]))[0], task.scene.reference)[0]
-        hidden = states_at(int(task.frames[i]), q) == JointState.OCCLUDED
+        frames.append(int(task.frames[i]))
+        states.append(states_at(int(task.frames[i]), q))
+    return frames, states
+
+
+def _confidence_split(loop: LoopResult, cycle_states: list[np.ndarray]):
+    """Mean first-horizon confidence the predictor gave the joints the arm hid, and the rest."""
+    hid, seen = [], []
+    for p, states in zip(loop.predictions, cycle_states, strict=True):
+        hidden = states == JointState.OCCLUDED
         c = p.confidence[1] if p.confidence is not None else np.ones(len(hidden))
         hid += list(c[hidden])
         seen += list(c[~hidden])

@@ -30,8 +30,9 @@ from planner.kinematics import ArmModel
 from planner.trajectory import Trajectory
 from renderers import JointState
 
-# Predictor: window batch (batch of one) -> joints (K, J, 3) colour optical frame, conf (K, J).
-Predict = Callable[[dict[str, torch.Tensor]], tuple[np.ndarray, np.ndarray]]
+# Predictor: window batch (batch of one) -> joints (K, J, 3) colour optical frame, confidence
+# (K, J) and the predicted action class (None for predictors without an action head).
+Predict = Callable[[dict[str, torch.Tensor]], tuple[np.ndarray, np.ndarray, int | None]]
 
 
 def occlusion_probe(dataset: OcclusionDataset) -> OcclusionProbe:
@@ -118,7 +119,7 @@ class Perception:
     """``perceive(t, executed)`` for :func:`planner.loop.run_loop` from one predictor.
 
     Every call's window visibility is kept in :attr:`seen` (cycle -> (J,) bool of the
-    current frame) for the evaluation's bookkeeping.
+    current frame) and the predicted action class in :attr:`actions`, for the evaluation.
     """
 
     def __init__(
@@ -132,12 +133,14 @@ class Perception:
         self.horizons = np.asarray(horizons, dtype=np.float64)
         self.channels = tuple(channels)
         self.seen: list[np.ndarray] = []
+        self.actions: list[int | None] = []
         cam = camera.task.scene.camera_pose
         self._R, self._p = cam[:3, :3], cam[:3, 3]
 
     def __call__(self, t: float, executed: Trajectory) -> HumanPrediction:
         batch = self.camera.window(t, executed, self.channels)
-        joints, confidence = self.predict(batch)
+        joints, confidence, action = self.predict(batch)
+        self.actions.append(action)
         now = batch["skeleton"][0, -1].numpy().astype(np.float64)
         seen = batch["skeleton_visible"][0, -1].numpy()
         self.seen.append(seen)
@@ -153,11 +156,12 @@ def network_predictor(net) -> Predict:
     """A trained :class:`~models.network.HMPONet`: its joints and ``1 - occlusion``."""
     net.eval()
 
-    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, int]:
         with torch.no_grad():
             out = net(batch)
         joints = out["joints"][0].double().numpy()
-        return joints, 1.0 - out["occlusion"][0].double().numpy()
+        action = int(out["action_logits"][0].argmax())
+        return joints, 1.0 - out["occlusion"][0].double().numpy(), action
 
     return predict
 
@@ -167,11 +171,11 @@ def baseline_predictor(name: str, horizons, dt: float, tree, mean_pose, ekf=None
     confidence 1 for the joints seen now, 0 for the others."""
     from models.baselines import predict_baseline
 
-    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+    def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, None]:
         b = {k: batch[k].double() if k == "skeleton" else batch[k] for k in batch}
         joints = predict_baseline(name, b, horizons, dt, tree, mean_pose, ekf)[0]
         seen = batch["skeleton_visible"][0, -1].numpy().astype(np.float64)
-        return joints.double().numpy(), np.repeat(seen[None], len(horizons), axis=0)
+        return joints.double().numpy(), np.repeat(seen[None], len(horizons), axis=0), None
 
     return predict
 
@@ -184,10 +188,12 @@ class OraclePerception:
         self.step = float(horizons[1] - horizons[0]) if len(horizons) > 1 else 0.5
         self.horizon = float(horizons[-1])
         self.seen: list[np.ndarray] = []
+        self.actions: list[int | None] = []
 
     def __call__(self, t: float, executed: Trajectory) -> HumanPrediction:
         cam = self.camera
         frame = cam.frame_at(t)
         q = cam.robot_q(executed.at(np.array([t]))[0][0])
         self.seen.append(cam.joint_states(frame, q) != JointState.OCCLUDED)
+        self.actions.append(None)
         return cam.task.scene.human.oracle_prediction(t, self.horizon, self.step)

@@ -46,7 +46,8 @@ def table(results: dict) -> str:
     head = (
         "| configuration | planner | predictor | collision rate | min separation (m) | "
         "time to goal (s) | path (m) | detour (m) | occluded share | pred. error (cm) | "
-        "replan ms median / p95 |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "action accuracy | replan ms median / p95 |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     rows = [head]
     for name, s in results["configs"].items():
@@ -55,6 +56,7 @@ def table(results: dict) -> str:
             f"{_f(s['collision_rate'])} | {_f(s['min_separation_m'], 3)} | "
             f"{_f(s['time_to_goal_s'])} | {_f(s['path_length_m'])} | {_f(s['detour_m'])} | "
             f"{_f(s['occluded_share'], 3)} | {_f(s['pred_err_cm'], 1)} | "
+            f"{_f(s['action_accuracy'], 3)} | "
             f"{_f(s['replan_ms_median'], 1)} / {_f(s['replan_ms_p95'], 1)} |"
         )
     return "\n".join(rows)
@@ -79,6 +81,7 @@ def claims(results: dict) -> dict:
         out["occluded_share_baseline_vs_hmpo"] = [b["occluded_share"], h["occluded_share"]]
         out["hmpo_sees_more"] = h["occluded_share"] < b["occluded_share"]
         out["detour_m_baseline_vs_hmpo"] = [b["detour_m"], h["detour_m"]]
+        out["action_accuracy_baseline_vs_hmpo"] = [b["action_accuracy"], h["action_accuracy"]]
     if "hmpo" in c and "baseline_planner_ekf" in c:
         out["pred_err_reduction_vs_ekf_pct"] = reduction(
             c["hmpo"]["pred_err_cm"], c["baseline_planner_ekf"]["pred_err_cm"]
@@ -124,6 +127,12 @@ def claims_text(results: dict) -> str:
         lines.append(
             f"- Detour (gripper path beyond the straight joint-space motion's): baseline "
             f"{_f(b)} m vs HMPO {_f(h)} m (paper: the aware planner detours first)."
+        )
+    if "action_accuracy_baseline_vs_hmpo" in k:
+        b, h = k["action_accuracy_baseline_vs_hmpo"]
+        lines.append(
+            f"- Action accuracy along the executed motion (targets relabelled `occluded` by the "
+            f"paper's rule on the loop's own occlusion): baseline {_f(b, 3)} vs HMPO {_f(h, 3)}."
         )
     if "occlusion_cost_pred_err_reduction_pct" in k:
         r = k["occlusion_cost_pred_err_reduction_pct"]

@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
-from closedloop.metrics import EpisodeCurves, episode_metrics
+from closedloop.metrics import ActionTargets, EpisodeCurves, episode_metrics
 from closedloop.perception import (
     HeadCamera,
     OraclePerception,
@@ -137,13 +137,16 @@ def plan_eval(
     episodes: dict[str, list[dict]] = {c.name: [] for c in loop_configs}
     curves: dict[str, list[EpisodeCurves]] = {c.name: [] for c in loop_configs}
     max_gap = 1.5 / dataset.fps  # neighbouring frames, one missing frame at most
+    targets = ActionTargets(dataset)
     bar = tqdm(total=len(tasks) * len(loop_configs), desc="plan-eval", unit="episode")
     for task in tasks:
         for c in loop_configs:
             camera = HeadCamera(dataset, task, model, probe)
             perceive = perception_for(c, camera, predictors, config, tree)
             loop = run_loop(task.scene, model, c.planner, perceive)
-            m, curve = episode_metrics(task, loop, model, camera.joint_states, max_gap)
+            m, curve = episode_metrics(
+                task, loop, model, camera.joint_states, max_gap, perceive.actions, targets
+            )
             episodes[c.name].append(m)
             curves[c.name].append(curve)
             bar.update(1)
@@ -179,6 +182,11 @@ def _task_summary(task: Task) -> dict:
         "obstacles": list(s.obstacle_names),
         "straight_separation_m": task.straight_separation_m,
     }
+
+
+def _pooled_accuracy(episodes: list[dict]) -> float:
+    counted = sum(e["action_counted"] for e in episodes)
+    return sum(e["action_hits"] for e in episodes) / counted if counted else float("nan")
 
 
 def planner_terms(p: PlannerConfig) -> str:
@@ -227,6 +235,7 @@ def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
         "replan_ms_median": float(np.median(replan)) if replan.size else float("nan"),
         "replan_ms_p95": float(np.percentile(replan, 95)) if replan.size else float("nan"),
         "perceive_ms_median": mean("perceive_ms_median"),
+        "action_accuracy": _pooled_accuracy(episodes),
         "confidence_hidden": mean("confidence_hidden"),
         "confidence_seen": mean("confidence_seen"),
     }

@@ -15,6 +15,8 @@ from dataset_fixtures import build_utkinect
 
 from closedloop.configs import BY_NAME, get_configs
 from closedloop.metrics import (
+    ActionTargets,
+    action_hits,
     detour,
     episode_metrics,
     hidden_share,
@@ -74,6 +76,11 @@ def test_time_to_goal_is_when_the_gripper_stays():
     assert time_to_goal(t, pts, goal, tol=0.02) == 3.0
     assert np.isnan(time_to_goal(t, pts + 1.0, goal))
     assert time_to_goal(t, 0 * pts, goal) == 0.0
+
+
+def test_action_hits_skip_unlabelled_frames_and_silent_predictors():
+    assert action_hits([1, 2, None, 3, 0], [1, 0, 2, -1, 0]) == (2, 3)
+    assert action_hits([None, None], [1, 2]) == (0, 0)
 
 
 def test_latency_median_and_p95():
@@ -244,6 +251,26 @@ def test_the_aware_planner_then_clears_the_view(world):
     assert share["hmpo"] < share["baseline_planner_hmpo"]
 
 
+def test_action_targets_follow_the_papers_rule(world):
+    ds = world["dataset"]
+    targets = ActionTargets(ds)
+    ix = ds.index
+    frame = int(np.flatnonzero(targets.label >= 0)[0])
+    label = int(targets.label[frame])
+    kind = targets.kinds.kind(ds.classes[label])
+    states = np.full(ds.n_joints, V, dtype=np.int8)
+    assert targets(frame, states) == label  # nothing hidden: the recorded action
+    states[targets.hand_joints[0]] = H
+    expected = ds.occluded_index if kind == "hand" else label
+    assert targets(frame, states) == expected  # one hand joint hidden
+    states[:] = H
+    assert targets(frame, states) == ds.occluded_index  # everything hidden
+    unlabelled = np.flatnonzero(targets.label < 0)
+    if len(unlabelled):
+        assert targets(int(unlabelled[0]), states) == -1
+    assert ix.n_frames == len(targets.label)
+
+
 def test_oracle_loop_measures_zero_prediction_error(world):
     task = world["tasks"][1]
     perceive, camera = _perception(world, "oracle", task)
@@ -270,11 +297,13 @@ def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
     for s in results["configs"].values():
         for key in (
             "collision_rate", "min_separation_m", "time_to_goal_s", "occluded_share",
-            "pred_err_cm", "replan_ms_median",
+            "pred_err_cm", "replan_ms_median", "action_accuracy",
         ):  # fmt: skip
             assert key in s
         assert s["episodes"] == 2 and 0.0 <= s["collision_rate"] <= 1.0
     assert results["configs"]["aware_oracle"]["pred_err_cm"] < 0.5
+    assert results["configs"]["aware_oracle"]["action_accuracy"] is None  # no action head
+    assert 0.0 <= results["configs"]["hmpo"]["action_accuracy"] <= 1.0
     assert "| configuration |" in (out / "table.md").read_text()
     for fig in ("separation.png", "occlusion_share.png", "pred_error_vs_horizon.png",
                 "trajectory_pair.png"):  # fmt: skip
