@@ -35,7 +35,8 @@ def finite_or_none(value):
     return value
 
 
-def _f(v, digits: int = 2) -> str:
+def fmt(v, digits: int = 2) -> str:
+    """A number for a table: ``digits`` decimals, "-" for None or non-finite."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     return f"{v:.{digits}f}"
@@ -53,11 +54,11 @@ def table(results: dict) -> str:
     for name, s in results["configs"].items():
         rows.append(
             f"| {s['label']} (`{name}`) | {s['planner']} | {s['predictor']} | "
-            f"{_f(s['collision_rate'])} | {_f(s['min_separation_m'], 3)} | "
-            f"{_f(s['time_to_goal_s'])} | {_f(s['path_length_m'])} | {_f(s['detour_m'])} | "
-            f"{_f(s['occluded_share'], 3)} | {_f(s['pred_err_cm'], 1)} | "
-            f"{_f(s['action_accuracy'], 3)} | "
-            f"{_f(s['replan_ms_median'], 1)} / {_f(s['replan_ms_p95'], 1)} |"
+            f"{fmt(s['collision_rate'])} | {fmt(s['min_separation_m'], 3)} | "
+            f"{fmt(s['time_to_goal_s'])} | {fmt(s['path_length_m'])} | {fmt(s['detour_m'])} | "
+            f"{fmt(s['occluded_share'], 3)} | {fmt(s['pred_err_cm'], 1)} | "
+            f"{fmt(s['action_accuracy'], 3)} | "
+            f"{fmt(s['replan_ms_median'], 1)} / {fmt(s['replan_ms_p95'], 1)} |"
         )
     return "\n".join(rows)
 
@@ -100,45 +101,45 @@ def claims_text(results: dict) -> str:
         r = k["pred_err_reduction_vs_ekf_pct"]
         lines.append(
             f"- Prediction error along the executed motion, HMPO (aware planner) vs tracking + "
-            f"EKF (baseline planner): {_f(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%)"
+            f"EKF (baseline planner): {fmt(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%)"
             f": {'holds' if r is not None and r > 0 else 'does NOT hold'}."
         )
     if "pred_err_reduction_vs_baseline_pct" in k:
         r = k["pred_err_reduction_vs_baseline_pct"]
         lines.append(
-            f"- Same, HMPO vs the baseline predictor with the baseline planner: {_f(r, 1)}% "
+            f"- Same, HMPO vs the baseline predictor with the baseline planner: {fmt(r, 1)}% "
             f"lower (paper: {PAPER['hmpo_vs_baseline_pct']:.0f}%): "
             f"{'holds' if r is not None and r > 0 else 'does NOT hold'}."
         )
     if "collisions_baseline_vs_hmpo" in k:
         b, h = k["collisions_baseline_vs_hmpo"]
         lines.append(
-            f"- Collisions with the true person: baseline {_f(b)} vs HMPO {_f(h)} of tasks "
+            f"- Collisions with the true person: baseline {fmt(b)} vs HMPO {fmt(h)} of tasks "
             f"(paper: the baseline collides when the arm occludes the person): "
             f"{'holds' if k['baseline_collides_more'] else 'does NOT hold'}."
         )
         b, h = k["occluded_share_baseline_vs_hmpo"]
         lines.append(
-            f"- Share of the person's joints the arm hides: baseline {_f(b, 3)} vs HMPO "
-            f"{_f(h, 3)} (paper: the aware planner first clears the view): "
+            f"- Share of the person's joints the arm hides: baseline {fmt(b, 3)} vs HMPO "
+            f"{fmt(h, 3)} (paper: the aware planner first clears the view): "
             f"{'holds' if k['hmpo_sees_more'] else 'does NOT hold'}."
         )
         b, h = k["detour_m_baseline_vs_hmpo"]
         lines.append(
             f"- Detour (gripper path beyond the straight joint-space motion's): baseline "
-            f"{_f(b)} m vs HMPO {_f(h)} m (paper: the aware planner detours first)."
+            f"{fmt(b)} m vs HMPO {fmt(h)} m (paper: the aware planner detours first)."
         )
     if "action_accuracy_baseline_vs_hmpo" in k:
         b, h = k["action_accuracy_baseline_vs_hmpo"]
         lines.append(
             f"- Action accuracy along the executed motion (targets relabelled `occluded` by the "
-            f"paper's rule on the loop's own occlusion): baseline {_f(b, 3)} vs HMPO {_f(h, 3)}."
+            f"paper's rule on the loop's own occlusion): baseline {fmt(b, 3)} vs HMPO {fmt(h, 3)}."
         )
     if "occlusion_cost_pred_err_reduction_pct" in k:
         r = k["occlusion_cost_pred_err_reduction_pct"]
         lines.append(
             f"- The occlusion cost alone (HMPO with vs without it): prediction error "
-            f"{_f(r, 1)}% lower."
+            f"{fmt(r, 1)}% lower."
         )
     return "\n".join(lines)
 
@@ -220,7 +221,7 @@ def plot_occlusion(path: Path, curves, results: dict) -> Path:
             stack[k, inside] = np.interp(grid[inside], c.frame_times, c.hidden)
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(stack, axis=0)
-        label = f"{name} ({_f(results['configs'][name]['occluded_share'], 3)})"
+        label = f"{name} ({fmt(results['configs'][name]['occluded_share'], 3)})"
         ax.plot(grid, mean, label=label, **_style(name, i))
     labels = ("task time (s)", "share of the person's joints hidden")
     return _save_axes(fig, ax, path, labels, "Occlusion by the arm over time (mean over tasks)")

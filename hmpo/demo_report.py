@@ -10,9 +10,9 @@ never filled in.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
+from closedloop.report import PAPER, fmt
 from hmpo.atomic import atomic_write_text
 
 # Paper, Table I (error distance at 3 s, cm) and section 6's closed-loop claims.
@@ -31,9 +31,7 @@ def _load(path: Path) -> dict | None:
 
 
 def _f(v, digits: int = 1) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return f"{v:.{digits}f}"
+    return fmt(v, digits)
 
 
 def _verdict(ok: bool | None) -> str:
@@ -71,10 +69,11 @@ def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
                 f"-38% | -{_f(r)}% | {_verdict(None if r is None else r >= 38.0)} |"
             )
         if "pred_err_reduction_vs_baseline_pct" in k:
-            r = k["pred_err_reduction_vs_baseline_pct"]
+            r, paper = k["pred_err_reduction_vs_baseline_pct"], PAPER["hmpo_vs_baseline_pct"]
             rows.append(
                 f"| closed loop: HMPO + aware planner predicts better than baseline + baseline "
-                f"planner | -50% | -{_f(r)}% | {_verdict(None if r is None else r >= 50.0)} |"
+                f"planner | -{paper:.0f}% | -{_f(r)}% | "
+                f"{_verdict(None if r is None else r >= paper)} |"
             )
         if "collisions_baseline_vs_hmpo" in k:
             b, h = k["collisions_baseline_vs_hmpo"]
