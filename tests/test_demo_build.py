@@ -73,11 +73,13 @@ def test_person_is_in_front_of_the_camera_and_in_the_images(built):
         u, v = depth_px[..., 0], depth_px[..., 1]
         inside = (u > 1) & (u < w - 2) & (v > 1) & (v < h - 2)
         outside = (u < -2) | (u > w + 1) | (v < -2) | (v > h + 1)
-        assert np.all(seq.tracking[inside] == TRACKED)
+        # and those behind the furniture (the far person's feet behind the near table).
+        eye = scene.world_from_depth(reader.depth_to_colour)[:3, 3]
+        behind = scene.hidden_by_furniture(scene.from_colour_optical(seq.skeleton), eye)
+        assert np.mean(seq.tracking[inside & ~behind] == TRACKED) > 0.97  # noise at edges
         assert np.all(seq.tracking[outside] == INFERRED)
-        upright = [i for i, lab in enumerate(seq.labels) if lab != "getup_faceup"]
-        head_y, foot_y = seq.skeleton[upright, 3, 1], seq.skeleton[upright, 15, 1]
-        assert np.all(head_y < foot_y)  # y points down in the optical frame
+        head_y, foot_y = seq.skeleton[:, 3, 1], seq.skeleton[:, 15, 1]
+        assert np.all(head_y < foot_y - 0.5)  # y points down in the optical frame
 
 
 def test_images_show_the_person_where_the_skeleton_is(built):

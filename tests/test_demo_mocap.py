@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hmpo.demo import mocap, quat
-from hmpo.demo.choreography import CLIPS
+from hmpo.demo.choreography import LOCOMOTION
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def rest_pose(n: int = 1) -> mocap.Pose:
 
 def test_every_shipped_clip_parses():
     names = mocap.clip_names()
-    assert set(CLIPS) <= set(names)
+    assert LOCOMOTION in names  # the captured walk; the activities are scripted
     for name in names:
         clip = mocap.load_clip(name)
         assert clip.keys.spherical.shape[1:] == (8, 4)

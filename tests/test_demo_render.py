@@ -7,6 +7,7 @@ import pytest
 from hmpo.camera import KINECT_V2_DEPTH_TO_COLOUR, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
 from hmpo.demo import mocap, render, retarget, scene
 from hmpo.demo.choreography import place
+from hmpo.skeletons import KINECT_V2
 
 # Optical-frame points spread over the image, 1.8-3.5 m away.
 POINTS = np.array(
@@ -158,7 +159,7 @@ def _person(clip: str, t: float, xy: tuple[float, float]):
 @pytest.fixture(scope="module")
 def standing_person():
     """Link frames of a walking pose, 2.8 m in front of the camera, facing it."""
-    return _person("walk", 0.3, (2.8, 0.3))
+    return _person("walk", 0.3, (2.8, -0.3))
 
 
 @pytest.fixture(scope="module")
@@ -218,8 +219,13 @@ def test_person_is_a_solid_body_where_its_joints_project(standing_person):
         retarget.kinect_joints(standing_person[0][None], standing_person[1][None])[0]
     )
     pixels, z = camera.project(joints)
-    inside = [silhouette[int(round(v)), int(round(u))] for u, v in pixels]
-    assert sum(inside) >= 23  # hand tips and thumbs may sit at the very edge
+    inside = np.array([silhouette[int(round(v)), int(round(u))] for u, v in pixels])
+    # The near table hides the far person's feet; the rest is drawn, hand tips and
+    # thumbs perhaps at the very edge.
+    world = retarget.kinect_joints(standing_person[0][None], standing_person[1][None])[0]
+    hidden = scene.hidden_by_furniture(world, scene.world_from_colour()[:3, 3])
+    assert 0 < hidden.sum() <= 4 and hidden[[KINECT_V2.index("AnkleLeft")]].all()
+    assert inside[~hidden].sum() >= (~hidden).sum() - 2
     # A body, not a stick figure: the silhouette is many pixels wide along the bones.
     bone_px = sum(np.linalg.norm(pixels[a] - pixels[b]) for a, b in ((0, 20), (12, 14), (16, 18)))
     assert silhouette.sum() > 8 * bone_px
@@ -229,3 +235,34 @@ def test_person_is_a_solid_body_where_its_joints_project(standing_person):
     d = depth[int(round(v)), int(round(u))]
     assert spine[2] - 0.25 < d < spine[2]
     assert np.all(room_depth > 0) and np.all(room_depth <= render.DEPTH_RANGE[1])  # walls all round
+
+
+def test_the_carried_item_is_drawn_where_it_is(standing_person):
+    item = np.array([2.5, -0.1, 1.0])  # in front of the person, nearer the camera
+    with render.SceneRenderer(0.25) as r:
+        rgb, depth = r.render(*standing_person, item=item)
+        without, depth_without = r.render(*standing_person)
+        camera, depth_camera = r.colour_camera, r.depth_camera
+    pixels, _ = camera.project(scene.to_colour_optical(item[None]))
+    u, v = np.round(pixels[0]).astype(int)
+    patch = rgb[v - 1 : v + 2, u - 1 : u + 2].astype(int)
+    assert np.all(patch[..., 0] > 2 * patch[..., 1])  # the item's red
+    # In the depth image it stands in front of the person, at its own distance.
+    depth_pose = scene.world_from_depth(KINECT_V2_DEPTH_TO_COLOUR)
+    optical = (item - depth_pose[:3, 3]) @ depth_pose[:3, :3]
+    pixels, _ = depth_camera.project(optical[None])
+    du, dv = np.round(pixels[0]).astype(int)
+    front = optical[2] - scene.ITEM_HALF_EXTENTS[0]  # its face towards the camera
+    assert abs(depth[dv, du] - front) < 0.05
+    assert depth[dv, du] < depth_without[dv, du] - 0.1
+
+
+def test_furniture_between_the_camera_and_a_joint_hides_it():
+    eye = scene.world_from_colour()[:3, 3]
+    top = next(b for b in scene.room() if b.name == "table_top")
+    behind_low = np.array([3.2, 0.0, 0.05])  # a far person's ankle: the ray meets the table
+    above = np.array([2.6, 0.0, 1.2])  # a shoulder: the ray passes over it
+    on_top = np.array([top.centre[0], 0.1, top.centre[2] + top.half_extents[2] + 0.01])
+    beside = np.array([2.6, 2.0, 0.1])  # the ray passes beside the table
+    hidden = scene.hidden_by_furniture(np.stack([behind_low, above, on_top, beside]), eye)
+    assert hidden.tolist() == [True, False, False, False]

@@ -100,7 +100,9 @@ def test_a_person_on_top_of_the_robot_is_a_planner_failure(tmp_path):
     root = tmp_path / "raw"
     seq = walking_sequence("office/data_00-00-00", 8, seed=1)
     centre = np.nanmean(seq.skeleton, axis=(0, 1))
-    seq.skeleton = (seq.skeleton - centre) * [0.8, 1.0, 0.3] + [0.0, 0.3, 0.35]
+    # Squashed to 35 cm in front of the camera and spread 3 m wide, so that no arm motion
+    # keeps clear of the body (a narrower one leaves room beside it for a certified move).
+    seq.skeleton = (seq.skeleton - centre) * [3.0, 1.0, 0.3] + [0.0, 0.3, 0.35]
     writer = WatchNPatchWriter(root, SMALL_COLOUR, SMALL_DEPTH)
     writer.write_sequence("office", "data_00-00-00", seq, None, None)
     writer.finish({"office": CLASSES}, {"office": []})

@@ -1,15 +1,18 @@
-"""The embedded demo dataset: DeepMimic clips -> 25-joint skeletons -> a person rendered in a room.
+"""The embedded demo dataset: a person going about a room -> 25-joint skeletons -> rendered frames.
 
 ``build_demo_dataset(root)`` (or ``hmpo demo-data``) writes a small
 Watch-n-Patch-layout dataset that ``loaders.get_reader("demo", root)`` reads.
 One module per step: :mod:`~hmpo.demo.mocap` (clips and forward kinematics),
 :mod:`~hmpo.demo.retarget` (humanoid links -> Kinect v2 joints),
-:mod:`~hmpo.demo.choreography` (clips chained into takes),
-:mod:`~hmpo.demo.scene` (room, camera, the two stages and the view rule),
+:mod:`~hmpo.demo.body` (procedural poses: arm IK, folding legs),
+:mod:`~hmpo.demo.activities` (scripted activities at places),
+:mod:`~hmpo.demo.choreography` (walks and activities chained into takes),
+:mod:`~hmpo.demo.scene` (room, places, camera, the two stages and the view rule),
+:mod:`~hmpo.demo.sensor` (Kinect tracking noise on the skeletons),
 :mod:`~hmpo.demo.render`
 (colour and depth frames) and :mod:`~hmpo.demo.build` (the dataset).
 
-The motion clips and the humanoid model are DeepMimic's, shipped in
+The walk clip and the humanoid model are DeepMimic's, shipped in
 pybullet_data under the zlib licence (``LICENSE-DeepMimic.txt``).
 """
 

@@ -4,14 +4,15 @@ The result is a Watch-n-Patch dataset (one scene, ``office``) written through
 :class:`loaders.formats.watchnpatch.WatchNPatchWriter` at a reduced
 resolution, with the cameras in ``hmpo_cameras.json``; read it back with
 ``loaders.get_reader("demo", root)``. Each sequence is one person (a
-DeepMimic humanoid dressed as capsules) performing chained clips for
-``seconds`` at ``fps``: about half the time at close range, across the table
-from the robot and within the Fetch arm's reach, the rest far from the camera,
-seen whole, or walking between the two (:mod:`hmpo.demo.choreography`); frame
-labels are the clip names. Every joint
-is recorded in every frame; those outside the depth camera's image (the legs
-at close range) are written as inferred (tracking state 1), as the Kinect
-reports them, the others as tracked.
+DeepMimic humanoid dressed as capsules) going about the room for ``seconds``
+at ``fps``: walking between places and doing activities at them, about half
+of the time across the table from the robot and within the Fetch arm's reach,
+the rest far from the camera, seen whole (:mod:`hmpo.demo.choreography`);
+frame labels name the activities. Every joint is recorded in every frame,
+with Kinect-sized tracking noise (:mod:`hmpo.demo.sensor`); those outside
+the depth camera's image (the legs at close range) or behind the furniture
+(the far person's feet behind the near table) are written as inferred
+(tracking state 1), as the Kinect reports them, the others as tracked.
 
 Builds are deterministic: sequence ``i`` draws from
 ``numpy.random.default_rng([seed, i])`` whatever the number of ``workers``, so
@@ -52,7 +53,7 @@ from loaders.sequence import INFERRED, TRACKED, Sequence
 
 SCENE = "office"
 MARKER = "hmpo_demo.json"
-FORMAT_VERSION = 2  # 2: the near stage (person within the robot's reach), inferred joints
+FORMAT_VERSION = 3  # 2: the near stage, inferred joints; 3: activities at places, Kinect noise
 DEFAULT_ROOT = Path("data/demo")
 
 
@@ -148,18 +149,24 @@ def generate_sequence(
     Without ``root`` nothing is rendered: the skeletons and labels alone, as
     the build writes them. ``n_sequences`` (of the whole build) decides the split.
     """
+    from hmpo.camera import KINECT_V2_DEPTH_TO_COLOUR
     from hmpo.demo import scene
     from hmpo.demo.choreography import plan_take
     from hmpo.demo.render import Appearance
     from hmpo.demo.retarget import kinect_joints
+    from hmpo.demo.sensor import tracking_noise
 
     fk, library, renderer = _worker_state(fps, scale)
     take = plan_take(library, np.random.default_rng([seed, index]), n_frames)
     link_pos, link_quat = fk.link_frames(take.pose)
     joints = kinect_joints(link_pos, link_quat)
-    skeleton = scene.to_colour_optical(joints)
-    # The Kinect tracks from the depth image and reports the joints outside it as inferred.
-    tracking = np.where(scene.in_image(joints, "depth"), TRACKED, INFERRED).astype(np.int8)
+    # The Kinect tracks from the depth image and reports the joints outside it, or behind
+    # the furniture (the near table hides the far person's feet), as inferred.
+    depth_eye = scene.world_from_depth(KINECT_V2_DEPTH_TO_COLOUR)[:3, 3]
+    seen = scene.in_image(joints, "depth") & ~scene.hidden_by_furniture(joints, depth_eye)
+    tracking = np.where(seen, TRACKED, INFERRED).astype(np.int8)
+    noisy = tracking_noise(joints, tracking, np.random.default_rng([seed, index, 2]))
+    skeleton = scene.to_colour_optical(noisy)
     name = sequence_name(index)
     frames = np.arange(1, n_frames + 1, dtype=np.int64)
     sequence = Sequence(
@@ -180,7 +187,9 @@ def generate_sequence(
         from loaders.formats.watchnpatch import WatchNPatchWriter
 
         renderer.person.set_appearance(Appearance.random(np.random.default_rng([seed, index, 1])))
-        frames_rgbd = [renderer.render(link_pos[t], link_quat[t]) for t in range(n_frames)]
+        frames_rgbd = [
+            renderer.render(link_pos[t], link_quat[t], take.item[t]) for t in range(n_frames)
+        ]
         writer = WatchNPatchWriter(Path(root), renderer.colour_camera, renderer.depth_camera)
         writer.write_sequence(
             SCENE, name, sequence, (c for c, _ in frames_rgbd), (d for _, d in frames_rgbd)

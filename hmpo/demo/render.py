@@ -376,6 +376,15 @@ class SceneRenderer:
         else:
             add_room(self.client, boxes)
         self.person = PersonModel(self.client, appearance)
+        self.item = pybullet.createMultiBody(
+            baseMass=0,
+            baseVisualShapeIndex=_visual_shape(
+                self.client, "box", scene.ITEM_HALF_EXTENTS, scene.ITEM_RGB
+            ),
+            basePosition=[0.0, 0.0, -10.0],
+            physicsClientId=self.client,
+        )
+        self._item_at: np.ndarray | None = None
 
     def _draw(
         self, client: int, v: _View, camera: PinholeCamera | None = None
@@ -403,7 +412,11 @@ class SceneRenderer:
             return self._draw(self.client, v)
         # Over the room, only the window the person's image can reach is drawn: most of
         # a TinyRenderer picture's cost is its size, not the few solids in it.
-        box = window(v.camera, v.pose, self.person.positions, self.person.radii)
+        centres, radii = self.person.positions, self.person.radii
+        if self._item_at is not None:
+            centres = np.vstack([centres, self._item_at])
+            radii = np.append(radii, np.linalg.norm(scene.ITEM_HALF_EXTENTS))
+        box = window(v.camera, v.pose, centres, radii)
         rgb, z = v.background_rgb.copy(), v.background_z.copy()
         if box is None:
             box = (0, 0, v.camera.width, v.camera.height)
@@ -417,9 +430,17 @@ class SceneRenderer:
         z[rows, cols] = np.where(front, person_z, z[rows, cols])
         return rgb, z
 
-    def render(self, link_pos: np.ndarray, link_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(H, W, 3) uint8 RGB from the colour camera and (h, w) float32 metres from the depth one."""
+    def render(
+        self, link_pos: np.ndarray, link_quat: np.ndarray, item: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 3) uint8 RGB from the colour camera and (h, w) float32 metres from the depth
+        one, with the person posed and the carried item (world centre; None: not drawn)."""
         self.person.set_pose(link_pos, link_quat)
+        self._item_at = None if item is None else np.asarray(item, dtype=np.float64)
+        position = [0.0, 0.0, -10.0] if item is None else self._item_at.tolist()
+        pybullet.resetBasePositionAndOrientation(
+            self.item, position, [0.0, 0.0, 0.0, 1.0], physicsClientId=self.client
+        )
         rgb, _ = self._frame(self._colour)
         _, z = self._frame(self._depth)
         background = z >= 1.0

@@ -65,6 +65,42 @@ LEG_JOINTS = tuple(
 UPPER_BODY = tuple(j for j in range(KINECT_V2.n_joints) if j not in LEG_JOINTS)
 ROOT_JOINT = KINECT_V2.index("SpineBase")  # the humanoid's root link origin
 
+HAND_JOINTS = tuple(
+    KINECT_V2.index(f"{part}{side}")
+    for side in ("Left", "Right")
+    for part in ("Wrist", "Hand", "HandTip", "Thumb")
+)  # scripted onto furniture (shelf boards, the door handle): no clearance asked of them
+
+# The places (world frame, metres): the person stands at ``stand`` facing ``facing``.
+TABLE_X, TABLE_HEIGHT = 0.9, 0.78  # the near table's edge on the robot's side, its top
+SHELF_X, SHELF_Y = 3.4, 1.35  # the shelf's front face and centre
+SHELF_BOARDS = (0.05, 0.5, 0.95, 1.4, 1.85)  # board heights
+CABINET_XY = (2.9, -1.9)  # the cabinet's centre; its door faces +y
+CABINET_HANDLE_Z = 0.85
+CHAIR_XY = (3.05, 0.45)  # the seat's centre; the chair faces the camera
+ITEM_HALF_EXTENTS = (0.06, 0.02, 0.09)  # m: the one item a person carries about (a book)
+ITEM_RGB = (0.8, 0.15, 0.1)
+
+
+@dataclass(frozen=True)
+class Place:
+    """Where an activity is done: the floor point the person stands on and the heading."""
+
+    name: str
+    stand: tuple[float, float]
+    facing: float  # radians about z, 0 = away from the camera
+    stage: str
+
+
+PLACES = {
+    "shelf": Place("shelf", (SHELF_X - 0.42, SHELF_Y), 0.0, FAR),
+    "cabinet": Place(
+        "cabinet", (CABINET_XY[0] + 0.15, CABINET_XY[1] + 0.22 + 0.44), -math.pi / 2, FAR
+    ),
+    "chair": Place("chair", (CHAIR_XY[0] - 0.43, CHAIR_XY[1]), math.pi, FAR),
+    "table": Place("table", (TABLE_X + 0.28 + 0.2, 0.0), math.pi, NEAR),
+}
+
 
 @dataclass(frozen=True)
 class Box:
@@ -108,8 +144,9 @@ def _legs(
 
 
 def room() -> list[Box]:
-    """The furniture, walls and floor, in drawing order."""
+    """The furniture, walls and floor, in drawing order (the places are :data:`PLACES`)."""
     wood, dark_wood, metal = (0.55, 0.38, 0.22), (0.36, 0.24, 0.15), (0.45, 0.47, 0.5)
+    white, blue = (0.9, 0.9, 0.88), (0.15, 0.25, 0.45)
     boxes = [
         Box("floor", (2.5, 0.0, -0.05), (4.0, 4.0, 0.05), (0.62, 0.6, 0.56), furniture=False),
         Box("rug", (2.9, 0.0, 0.004), (0.9, 1.4, 0.004), (0.42, 0.5, 0.6), furniture=False),
@@ -121,34 +158,74 @@ def room() -> list[Box]:
             "whiteboard", (4.99, -0.2, 1.45), (0.01, 0.8, 0.5), (0.96, 0.96, 0.96), furniture=False
         ),
         Box("skirting", (4.99, 0.0, 0.05), (0.01, 4.0, 0.05), (0.5, 0.5, 0.5), furniture=False),
-        # Desk against the back wall, right of the camera.
-        Box("table_top", (4.55, -2.2, 0.73), (0.4, 0.75, 0.02), wood),
-        *_legs("table", 4.55, -2.2, 0.4, 0.75, 0.71, dark_wood),
+        # Desk against the back wall, right of the camera (beyond the person's range).
+        Box("desk_top", (4.55, -2.2, 0.73), (0.4, 0.75, 0.02), wood),
+        *_legs("desk", 4.55, -2.2, 0.4, 0.75, 0.71, dark_wood),
         Box("monitor", (4.75, -2.2, 0.98), (0.03, 0.3, 0.2), (0.08, 0.08, 0.1)),
-        # Chair in front of the desk.
-        Box("chair_seat", (4.15, -2.2, 0.45), (0.22, 0.22, 0.03), (0.15, 0.25, 0.45)),
-        Box("chair_back", (3.95, -2.2, 0.75), (0.03, 0.22, 0.27), (0.15, 0.25, 0.45)),
-        *_legs("chair", 4.15, -2.2, 0.22, 0.22, 0.42, metal, r=0.02),
-        # Bookshelf against the back wall, left of the camera.
-        Box("shelf_left", (4.78, 1.0, 0.95), (0.2, 0.02, 0.95), wood),
-        Box("shelf_right", (4.78, 2.2, 0.95), (0.2, 0.02, 0.95), wood),
+        # The table between the robot and the near stage: the person works across it.
+        # Not furniture for the view rule: the person's legs stand under it and the
+        # hands work on it, all scripted (the activities).
+        Box(
+            "table_top",
+            (TABLE_X + 0.14, 0.0, TABLE_HEIGHT - 0.02),
+            (0.14, 0.55, 0.02),
+            wood,
+            furniture=False,
+        ),  # fmt: skip
+        *(
+            Box(b.name, b.centre, b.half_extents, b.rgb, furniture=False)
+            for b in _legs("table", TABLE_X + 0.14, 0.0, 0.14, 0.45, TABLE_HEIGHT - 0.04, dark_wood)
+        ),
+        # The chair the person sits on, facing the camera; walks keep out of it
+        # (:func:`clear_of_seats`), sitting uses it.
+        Box(
+            "chair_seat",
+            (CHAIR_XY[0], CHAIR_XY[1], 0.45),
+            (0.21, 0.21, 0.025),
+            blue,
+            furniture=False,
+        ),  # fmt: skip
+        Box(
+            "chair_back",
+            (CHAIR_XY[0] + 0.2, CHAIR_XY[1], 0.75),
+            (0.02, 0.21, 0.27),
+            blue,
+            furniture=False,
+        ),  # fmt: skip
+        *(
+            Box(b.name, b.centre, b.half_extents, b.rgb, furniture=False)
+            for b in _legs("chair", CHAIR_XY[0], CHAIR_XY[1], 0.21, 0.21, 0.42, metal, r=0.02)
+        ),
+        # The cabinet on the right, its door facing the stage (hinged on the camera's side).
+        Box("cabinet", (CABINET_XY[0], CABINET_XY[1], 0.5), (0.3, 0.22, 0.5), white),
+        Box(
+            "cabinet_handle",
+            (CABINET_XY[0] + 0.15, CABINET_XY[1] + 0.23, CABINET_HANDLE_Z),
+            (0.01, 0.01, 0.06),
+            metal,
+            furniture=False,
+        ),  # fmt: skip
+        # Bookshelf on the left, where items are taken from and put back.
+        Box("shelf_left", (SHELF_X + 0.18, SHELF_Y - 0.42, 0.95), (0.18, 0.02, 0.95), wood),
+        Box("shelf_right", (SHELF_X + 0.18, SHELF_Y + 0.42, 0.95), (0.18, 0.02, 0.95), wood),
+        Box("shelf_back", (SHELF_X + 0.35, SHELF_Y, 0.95), (0.01, 0.42, 0.95), dark_wood),
     ]
-    for i, z in enumerate((0.05, 0.5, 0.95, 1.4, 1.88)):
-        boxes.append(Box(f"shelf_board{i}", (4.78, 1.6, z), (0.2, 0.6, 0.02), wood))
+    for i, z in enumerate(SHELF_BOARDS):
+        boxes.append(Box(f"shelf_board{i}", (SHELF_X + 0.18, SHELF_Y, z), (0.18, 0.4, 0.02), wood))
     book_colours = ((0.7, 0.15, 0.12), (0.15, 0.35, 0.65), (0.85, 0.7, 0.2), (0.2, 0.55, 0.3))
-    for i, z in enumerate((0.07, 0.52, 0.97, 1.42)):
-        y = 1.08
-        for k in range(6 + i % 2):
-            width = 0.035 + 0.015 * ((k * 7 + i * 3) % 3)
-            height = 0.14 + 0.03 * ((k + i) % 4)
-            y += width + 0.01
-            if y > 2.1:
+    for i, z in enumerate(SHELF_BOARDS[:-1]):
+        y = SHELF_Y + 0.05 if i in (2, 3) else SHELF_Y - 0.38  # room for the item on 2 and 3
+        for k in range(5 + i % 2):
+            width = 0.025 + 0.01 * ((k * 7 + i * 3) % 3)
+            height = 0.12 + 0.025 * ((k + i) % 4)
+            y += width + 0.005
+            if y > SHELF_Y + 0.38:
                 break
             boxes.append(
                 Box(
                     f"book{i}_{k}",
-                    (4.8, y, z + height),
-                    (0.12, width, height),
+                    (SHELF_X + 0.22, y, z + 0.02 + height),
+                    (0.1, width, height),
                     book_colours[(k + i) % len(book_colours)],
                 )
             )
@@ -157,6 +234,7 @@ def room() -> list[Box]:
 
 
 _FURNITURE = [box for box in room() if box.furniture]
+_SEATS = [box for box in room() if box.name.startswith("chair")]
 _FURNITURE_X0 = min(box.centre[0] - max(box.half_extents[:2]) for box in _FURNITURE)
 
 
@@ -220,6 +298,17 @@ def clear_of_furniture(points_world: np.ndarray) -> np.ndarray:
         for box in _FURNITURE:
             hit |= box.contains(candidates, FURNITURE_CLEARANCE)
         ok[back] = ~hit
+    return ok
+
+
+SEAT_CLEARANCE = 0.02  # m: a walk keeps its joints out of the chair (its start may be at it)
+
+
+def clear_of_seats(points_world: np.ndarray) -> np.ndarray:
+    """Whether (..., 3) world points keep :data:`SEAT_CLEARANCE` from the chair (walks)."""
+    ok = np.ones(np.asarray(points_world).shape[:-1], dtype=bool)
+    for box in _SEATS:
+        ok &= ~box.contains(points_world, SEAT_CLEARANCE)
     return ok
 
 
@@ -301,7 +390,8 @@ def person_in_view(
     :data:`FULL_BODY_X` out) has every joint in both images, ``margin``
     inside, and within ``depth_range``; any other has the :data:`UPPER_BODY`
     joints in both images, ``margin`` inside, and every joint within
-    ``near_depth_range``. Every joint keeps clear of the furniture.
+    ``near_depth_range``. Every joint but the hands' (:data:`HAND_JOINTS`, which the
+    activities put on shelves and handles) keeps clear of the furniture.
     """
     joints = np.asarray(joints_world, dtype=np.float64)
     whole = full_body_required(joints) if full_body is None else full_body
@@ -313,8 +403,35 @@ def person_in_view(
     upper[list(UPPER_BODY)] = True
     needed = whole | upper
     seen = in_images(joints, margin, depth_to_colour) | ~needed
-    ok = seen & clear_of_furniture(joints) & (z >= lo) & (z <= hi)
+    clear = clear_of_furniture(joints)
+    clear[..., list(HAND_JOINTS)] = True
+    ok = seen & clear & (z >= lo) & (z <= hi)
     return ok.all(axis=-1)
+
+
+_OCCLUDERS = [
+    box for box in room() if box.name.startswith(("table_", "chair_")) or box.name == "cabinet"
+]
+
+
+def hidden_by_furniture(points_world: np.ndarray, eye_world: np.ndarray) -> np.ndarray:
+    """(...,) whether the segment from ``eye_world`` (3,) to each point crosses a piece of
+    furniture that can stand between a camera and the person (the near table, the
+    cabinet, the chair): the slab test on each box (all of them unyawed)."""
+    p = np.asarray(points_world, dtype=np.float64)
+    eye = np.asarray(eye_world, dtype=np.float64)
+    d = p - eye
+    hidden = np.zeros(p.shape[:-1], dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for box in _OCCLUDERS:
+            lo = np.asarray(box.centre) - box.half_extents
+            hi = np.asarray(box.centre) + box.half_extents
+            t0, t1 = (lo - eye) / d, (hi - eye) / d
+            near = np.nanmax(np.minimum(t0, t1), axis=-1)
+            far = np.nanmin(np.maximum(t0, t1), axis=-1)
+            # stop short of the point itself: a hand resting on the table is seen
+            hidden |= (near <= far) & (far > 0.0) & (near < 0.97)
+    return hidden
 
 
 def to_colour_optical(points_world: np.ndarray) -> np.ndarray:
