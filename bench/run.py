@@ -27,6 +27,7 @@ GROUPS: dict[str, list[str]] = {
     "augment": ["bench.bench_augment"],
     "dataloader": ["bench.bench_dataloader"],
     "train": ["bench.bench_train"],
+    "demo_motion": ["bench.bench_demo_motion"],
 }
 
 OUT_DIR = Path("runs/bench")

@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         code = step(step_argv)
         if code:
             return code
-    report = write_demo_report(args.runs)
+    report = write_demo_report(args.runs, args.root)
     print(
         f"demo: manifests in {args.manifests}, contact sheet {args.runs}/augmented_frames.png, "
         f"predictor tables in {args.runs}/eval, closed loop in {args.runs}/plan_eval; "

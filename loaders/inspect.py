@@ -1,6 +1,7 @@
 """``hmpo inspect``: index a dataset and report what its files hold and what was wrong with them.
 
 Works on a skeleton-and-labels-only copy: absent images are counted, not fatal.
+``--motion`` adds how much its people move (:func:`loaders.motion.motion_statistics`).
 A reader error on one sequence is reported in its row; the exit code is 1 when
 any sequence (or the dataset itself) could not be read.
 """
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from hmpo.cli import key_value
 from loaders.base import get_reader, reader_names
+from loaders.motion import MOVING_SPEED, motion_statistics
 from loaders.sequence import Sequence
 
 _EXAMPLES = 5
@@ -64,11 +66,12 @@ def _totals(entries: list[dict]) -> dict:
     }
 
 
-def inspect_dataset(name: str, root: str | Path, **params) -> dict:
+def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params) -> dict:
     """Read every sequence of dataset ``name`` at ``root``; per-sequence entries and totals.
 
     Never raises for a bad file: a sequence that fails has ``error`` set, and a
-    dataset that cannot be opened has the report's ``error`` set.
+    dataset that cannot be opened has the report's ``error`` set. ``motion`` adds
+    ``motion``: the motion statistics of the sequences that could be read.
     """
     report: dict = {
         "dataset": name,
@@ -83,13 +86,21 @@ def inspect_dataset(name: str, root: str | Path, **params) -> dict:
     except Exception as e:  # report, do not crash: the caller gets a non-zero exit code
         report["error"] = f"{type(e).__name__}: {e}"
         names = []
+    read = []
     for seq_name in names:
         try:
-            entry = summarise_sequence(reader.read_sequence(seq_name))
+            seq = reader.read_sequence(seq_name)
+            entry = summarise_sequence(seq)
         except Exception as e:
             entry = {"name": seq_name, "error": f"{type(e).__name__}: {e}"}
+        else:
+            if motion:
+                read.append(seq)
         report["sequences"].append(entry)
     report["totals"] = _totals(report["sequences"])
+    if motion:
+        stats = motion_statistics(read)
+        report["motion"] = stats.figures() | {"frame_pairs": stats.frame_pairs}
     return report
 
 
@@ -133,15 +144,43 @@ def format_inspection(report: dict) -> str:
     for q in examples[:_EXAMPLES]:
         where = f"{q['file']}:{q['line']}" if q["line"] is not None else q["file"]
         lines.append(f"  {where} frame {q['frame']}: {q['reason']} ({q['detail']})")
+    if "motion" in report:
+        lines.append(format_motion(report["motion"]))
     return "\n".join(lines)
 
 
+def format_motion(figures: dict) -> str:
+    """The ``motion`` entry of a report as three lines."""
+
+    def f(v, digits: int = 2) -> str:
+        return "-" if v is None else f"{v:.{digits}f}"
+
+    errors = ", ".join(
+        f"{h} s {f(v, 1)}" for h, v in figures["zero_velocity_cm_by_horizon"].items()
+    )
+    return "\n".join(
+        [
+            f"motion ({figures['frame_pairs']} frame pairs): zero-velocity error (cm) {errors}",
+            f"  mean joint speed median {f(figures['joint_speed_median'])} / p90 "
+            f"{f(figures['joint_speed_p90'])} m/s; root speed median "
+            f"{f(figures['root_speed_median'])} / p90 {f(figures['root_speed_p90'])} m/s",
+            f"  share of frame pairs with the root above {MOVING_SPEED} m/s: "
+            f"{f(figures['moving_share'])}",
+        ]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``hmpo inspect --dataset NAME --root DIR [--json] [--param KEY=VALUE ...]``."""
+    """``hmpo inspect --dataset NAME --root DIR [--json] [--motion] [--param KEY=VALUE ...]``."""
     parser = argparse.ArgumentParser(prog="hmpo inspect", description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", required=True, choices=reader_names())
     parser.add_argument("--root", required=True, type=Path, help="dataset root directory")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument(
+        "--motion",
+        action="store_true",
+        help="add motion statistics: zero-velocity error by horizon, joint and root speeds",
+    )
     parser.add_argument(
         "--param",
         action="append",
@@ -151,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         help="reader parameter, e.g. fps=6 or x_right=false (JSON values)",
     )
     args = parser.parse_args(argv)
-    report = inspect_dataset(args.dataset, args.root, **dict(args.param))
+    report = inspect_dataset(args.dataset, args.root, motion=args.motion, **dict(args.param))
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
