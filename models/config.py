@@ -108,19 +108,45 @@ class EKFConfig:
 
 
 @dataclass
+class TuningConfig:
+    """Grids of the tuned baselines (``ekf_tuned``, ``constant_velocity_damped``), searched by
+    leave-one-training-fold-out on the training folds of each evaluated fold.
+
+    ``ekf_noise_scales`` multiply the ``ekf`` section's accelerations (root and angles);
+    ``decay_s`` are time constants (s) with which the current rates relax to rest in the
+    forward run (``null``: constant rates, the paper's model; 0: no motion); each horizon
+    then moves a share ``k / blend_steps`` (k = 0 ... blend_steps) toward the last measured
+    pose, 1 being zero velocity. At most ``max_samples`` training samples, spread evenly
+    over the training folds, are scored.
+    """
+
+    ekf_noise_scales: tuple[float, ...] = (0.1, 0.3, 1.0)
+    decay_s: tuple[float | None, ...] = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, None)
+    blend_steps: int = 20
+    max_samples: int = 1200
+
+
+@dataclass
 class EvalConfig:
     """The cross-validation protocol: which folds, variants and baselines."""
 
     folds: tuple[int, ...] = (0, 1, 2, 3, 4)
     variants: tuple[str, ...] = tuple(VARIANTS)
-    baselines: tuple[str, ...] = ("ekf", "constant_velocity", "zero_velocity", "training_mean")
+    baselines: tuple[str, ...] = (
+        "ekf",
+        "ekf_tuned",
+        "constant_velocity",
+        "constant_velocity_damped",
+        "zero_velocity",
+        "training_mean",
+    )
     batch_size: int = 64
     note: str = ""
 
 
 @dataclass
 class Config:
-    """A whole run: data, backbone, network, loss, training, EKF and evaluation."""
+    """A whole run: data, backbone, network, loss, training, EKF, baseline tuning, evaluation."""
 
     name: str = "default"
     data: DataConfig = field(default_factory=DataConfig)
@@ -129,6 +155,7 @@ class Config:
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     ekf: EKFConfig = field(default_factory=EKFConfig)
+    tuning: TuningConfig = field(default_factory=TuningConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def to_dict(self) -> dict[str, Any]:

@@ -4,7 +4,8 @@
 each dataset and each fold of ``eval.folds`` it trains every variant of
 ``eval.variants`` on the other folds (or resumes / reuses the run under
 ``runs/train/<config>/<dataset>/<variant>/fold<k>``), predicts the fold's
-samples, and runs the baselines on the same samples. Predictions of all folds
+samples, and runs the baselines on the same samples (the tuned baselines with the
+parameters chosen on that fold's training folds, :func:`tune_baselines`). Predictions of all folds
 are pooled per model and summarised (:func:`models.metrics.summarize`); the
 report (:mod:`models.report`) writes the tables, the error-vs-time plots and
 ``results.json``.
@@ -22,7 +23,14 @@ import numpy as np
 import torch
 
 from hmpo.skeletons import JointSet, get_joint_set
-from models.baselines import BASELINES, SkeletonTree, predict_baseline
+from models.baselines import (
+    BASELINES,
+    TUNED,
+    SkeletonTree,
+    TunedBaseline,
+    predict_baseline,
+    tune_baseline,
+)
 from models.batches import CachedBatches, dataset_batches, pose_priors, to_device
 from models.config import Config, load_config, parse_overrides
 from models.data import dataset_name, make_dataset
@@ -75,6 +83,31 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
     }
 
 
+def training_folds(store: SampleStore, fold: int) -> dict[int, dict[str, torch.Tensor]]:
+    """The samples of every fold but ``fold``, by fold, without image features: all that the
+    tuning of the baselines evaluated on ``fold`` may see."""
+    return {
+        int(f): store.batch(np.flatnonzero(store.folds == f), ())
+        for f in np.unique(store.folds)
+        if f != fold
+    }
+
+
+def tune_baselines(
+    store: SampleStore, fold: int, config: Config, tree: SkeletonTree
+) -> dict[str, TunedBaseline]:
+    """Parameters of every tuned baseline of ``config.eval.baselines`` for validating on
+    ``fold``, chosen by leave-one-out over the other folds (``fold`` itself is never read)."""
+    names = [b for b in config.eval.baselines if b in TUNED]
+    if not names:
+        return {}
+    folds = training_folds(store, fold)
+    horizons, dt = config.data.horizons, store.history_dt
+    return {
+        n: tune_baseline(n, folds, horizons, dt, tree, config.ekf, config.tuning) for n in names
+    }
+
+
 class _Pool:
     """Validation results of one model, accumulated over folds."""
 
@@ -105,11 +138,17 @@ def evaluate_dataset(
     encoders = {c: build_encoder(config, c) for c in channels}
     t0 = time.perf_counter()
     store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
-    timing = {"features_s": time.perf_counter() - t0, "baselines_s": 0.0, "train_s": 0.0}
+    timing = {
+        "features_s": time.perf_counter() - t0,
+        "baselines_s": 0.0,
+        "tuning_s": 0.0,
+        "train_s": 0.0,
+    }
     tree = SkeletonTree.from_joint_set(_joint_set(store.joint_set))
     horizons = config.data.horizons
     pools = {m: _Pool() for m in list(config.eval.baselines) + [v.name for v in variants]}
     training: dict[str, list[dict]] = {v.name: [] for v in variants}
+    tuned_by_fold: dict[str, list[dict]] = {b: [] for b in config.eval.baselines if b in TUNED}
     for fold in config.eval.folds:
         val_idx, train_idx = store.indices("val", fold), store.indices("train", fold)
         if len(val_idx) == 0 or len(train_idx) == 0:
@@ -124,6 +163,15 @@ def evaluate_dataset(
         }
         mean_pose, mean_future = pose_priors(CachedBatches(store, train_idx, (), 1024))
         t1 = time.perf_counter()
+        tuned = tune_baselines(store, fold, config, tree)
+        timing["tuning_s"] += time.perf_counter() - t1
+        for b, params in tuned.items():
+            tuned_by_fold[b].append({"fold": int(fold), **params.to_dict()})
+            noise = "" if params.noise_scale is None else f", noise x{params.noise_scale:g}"
+            decay = "constant rates" if params.decay_s is None else f"{params.decay_s:g} s"
+            log(f"eval: fold {fold}: {b} tuned on folds {list(params.training_folds)}: decay "
+                f"{decay}{noise}, blend toward the last pose {list(params.blend)}")  # fmt: skip
+        t1 = time.perf_counter()
         for b in config.eval.baselines:
             pred = predict_baseline(
                 b,
@@ -134,6 +182,7 @@ def evaluate_dataset(
                 mean_pose.double(),
                 config.ekf,
                 mean_future,
+                tuned.get(b),
             )
             err = error_distance(pred, meta["future_joints"], valid).numpy()
             pools[b].add(err=err, **common)
@@ -183,6 +232,11 @@ def evaluate_dataset(
         )
         s["label"] = VARIANTS[m].label if is_net else BASELINES[m]
         s["kind"] = "network" if is_net else "baseline"
+        if m in TUNED:
+            s["family"] = TUNED[m]
+            s["tuned_by_fold"] = tuned_by_fold[m]
+        elif not is_net:
+            s["family"] = m
         if is_net:
             s["training"] = training[m]
             hits, known = pool.get("occlusion_hits"), pool.get("occlusion_known")
@@ -273,6 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", default=str(DEFAULT_CACHE))
     p.add_argument("--folds", type=int, nargs="+", default=None, help="override eval.folds")
     p.add_argument("--variants", nargs="+", default=None, help="override eval.variants")
+    p.add_argument("--models", nargs="+", default=None, metavar="MODEL",
+                   help="evaluate only these variants and baselines (e.g. --models ekf "
+                        "ekf_tuned zero_velocity: baselines alone, nothing trained)")  # fmt: skip
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     return p
 
@@ -285,6 +342,14 @@ def main(argv: list[str] | None = None) -> int:
         overrides["eval.folds"] = args.folds
     if args.variants is not None:
         overrides["eval.variants"] = args.variants
+    if args.models is not None:
+        unknown = [m for m in args.models if m not in VARIANTS and m not in BASELINES]
+        if unknown:
+            raise SystemExit(
+                f"hmpo eval: unknown model(s) {unknown}; known: {list(VARIANTS) + list(BASELINES)}"
+            )
+        overrides["eval.variants"] = [m for m in args.models if m in VARIANTS]
+        overrides["eval.baselines"] = [m for m in args.models if m in BASELINES]
     config = load_config(args.config, overrides)
     results = evaluate(
         args.manifests, config, args.out, args.train_root, args.device, args.cache_dir

@@ -16,13 +16,49 @@ Files written into the output folder:
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
+from hmpo.reference import PAPER
 from models.metrics import relative_reduction
 
-# The paper's numbers for the claims (Occlusion MoCap, Table I; Watch-n-Patch, Table II).
-PAPER = {"hmpo_vs_ekf_pct": 38.0, "hmpo_vs_baseline_pct": 50.0}
+# The baseline families: a claim against a family is checked against its stronger member.
+FAMILIES = {
+    "ekf": ("ekf", "ekf_tuned"),
+    "constant_velocity": ("constant_velocity", "constant_velocity_damped"),
+}
+# The one verdict rule of every claim (this evaluation, the closed loop, REPORT.md).
+SIZE_SHARE = 0.5
+VERDICT_RULE = (
+    "A claim is **reproduced** when the effect measured has the paper's direction and at "
+    f"least {SIZE_SHARE:.0%} of the paper's size, **direction only** when it has the "
+    "paper's direction but less than that, and **not reproduced** otherwise (no effect or "
+    "the opposite one). Effects are in the paper's units (relative reduction of error, "
+    "relative gain of accuracy); a claim the paper gives no size for needs the direction only."
+)
+
+
+def verdict(effect: float | None, paper: float | None = None) -> str:
+    """The verdict of one claim by :data:`VERDICT_RULE`: ``effect`` is signed so that a
+    positive value is the paper's direction, ``paper`` is the paper's effect (None: the
+    paper states a direction only)."""
+    if effect is None or not math.isfinite(effect):
+        return "not measured"
+    if effect <= 0:
+        return "not reproduced"
+    if paper is None or effect >= SIZE_SHARE * paper:
+        return "reproduced"
+    return "direction only"
+
+
+def stronger(models: dict, family: str) -> str | None:
+    """The member of baseline ``family`` with the lower 3 s error among ``models``."""
+    members = [
+        m for m in FAMILIES.get(family, (family,))
+        if m in models and models[m].get("err_cm_3s_mean") is not None
+    ]  # fmt: skip
+    return min(members, key=lambda m: models[m]["err_cm_3s_mean"]) if members else None
 
 
 def _fmt(mean: float | None, std: float | None = None, digits: int = 1) -> str:
@@ -89,19 +125,24 @@ def _model_order(results: dict) -> list[str]:
 
 
 def claims(results: dict) -> dict:
-    """Per dataset: does HMPO cut the 3 s error against tracking + EKF (paper: 38%) and the
-    baseline network (paper: 50%), and raise accuracy on occluded frames over the baseline?"""
+    """Per dataset: does HMPO cut the 3 s error against tracking + EKF (the stronger of the
+    paper's EKF and the tuned one) and the baseline network, and raise accuracy on occluded
+    frames over the baseline, by the paper's effects (:data:`hmpo.reference.PAPER`)? Each
+    claim gets its :func:`verdict`."""
     out = {}
     for name, d in results["datasets"].items():
         m = d["models"]
-        hmpo, ekf, base = m.get("hmpo"), m.get("ekf"), m.get("baseline")
+        hmpo, base = m.get("hmpo"), m.get("baseline")
+        ekf_name = stronger(m, "ekf")
         entry: dict = {}
-        for key, other, paper in (
-            ("hmpo_vs_ekf", ekf, PAPER["hmpo_vs_ekf_pct"]),
-            ("hmpo_vs_baseline", base, PAPER["hmpo_vs_baseline_pct"]),
+        for key, other_name, paper in (
+            ("hmpo_vs_ekf", ekf_name, PAPER["hmpo_vs_ekf_pct"]),
+            ("hmpo_vs_baseline", "baseline", PAPER["hmpo_vs_baseline_pct"]),
         ):
+            other = m.get(other_name) if other_name else None
             if hmpo is None or other is None:
                 continue
+            entry[f"{key}_against"] = other_name
             for suffix in ("", "_occluded"):
                 red = relative_reduction(
                     hmpo[f"err_cm_3s_mean{suffix}"], other[f"err_cm_3s_mean{suffix}"]
@@ -116,16 +157,23 @@ def claims(results: dict) -> dict:
                 relative_reduction(a, b)
                 for a, b in zip(hmpo["err_cm_by_horizon"], other["err_cm_by_horizon"], strict=True)
             ]
-            red = entry[f"{key}_reduction_pct"]
+            if key == "hmpo_vs_ekf":
+                entry[f"{key}_reduction_pct_by_member"] = {
+                    e: relative_reduction(hmpo["err_cm_3s_mean"], m[e]["err_cm_3s_mean"])
+                    for e in FAMILIES["ekf"]
+                    if e in m
+                }
             entry[f"{key}_paper_pct"] = paper
-            entry[f"{key}_holds"] = red is not None and red > 0
-            entry[f"{key}_reaches_paper"] = red is not None and red >= paper
+            entry[f"{key}_verdict"] = verdict(entry[f"{key}_reduction_pct"], paper)
         if hmpo is not None and base is not None:
             a, b = hmpo["accuracy_occluded"], base["accuracy_occluded"]
             entry["accuracy_occluded_hmpo"] = a
             entry["accuracy_occluded_baseline"] = b
             entry["accuracy_occluded_gain_pp"] = None if a is None or b is None else a - b
-            entry["accuracy_occluded_holds"] = a is not None and b is not None and a > b
+            gain = None if a is None or b is None or b == 0 else 100.0 * (a - b) / b
+            entry["accuracy_occluded_gain_pct"] = gain
+            entry["accuracy_occluded_paper_pct"] = PAPER["accuracy_occluded_gain_pct"]
+            entry["accuracy_occluded_verdict"] = verdict(gain, PAPER["accuracy_occluded_gain_pct"])
             gains = [
                 None if x is None or y is None else x - y
                 for x, y in zip(
@@ -141,6 +189,7 @@ def claims(results: dict) -> dict:
 
 
 def claims_text(results: dict) -> str:
+    """The claims as bullets, each with its verdict (the rule itself: :data:`VERDICT_RULE`)."""
     lines = []
     for name, c in results["claims"].items():
         lines.append(f"## {name}")
@@ -148,7 +197,6 @@ def claims_text(results: dict) -> str:
             if f"{key}_reduction_pct" not in c:
                 continue
             red, occ = c[f"{key}_reduction_pct"], c[f"{key}_reduction_pct_occluded"]
-            verdict = "holds" if c[f"{key}_holds"] else "does NOT hold"
             folds = ", ".join(_fmt(r, digits=0) for r in c[f"{key}_reduction_pct_by_fold"])
             by_h = ", ".join(
                 f"{h:g} s {_fmt(r, digits=0)}%"
@@ -156,21 +204,27 @@ def claims_text(results: dict) -> str:
                     results["horizons_s"], c[f"{key}_reduction_pct_by_horizon"], strict=True
                 )
             )
-            reached = "reached" if c[f"{key}_reaches_paper"] else "not reached"
+            against = ""
+            members = c.get(f"{key}_reduction_pct_by_member")
+            if members:
+                each = ", ".join(f"`{e}` {_fmt(r)}%" for e, r in members.items())
+                against = f" (the stronger member, `{c[f'{key}_against']}`; by member: {each})"
             lines.append(
-                f"- HMPO vs {what}: 3 s error reduced by {_fmt(red)}% (occluded frames "
+                f"- HMPO vs {what}{against}: 3 s error reduced by {_fmt(red)}% (occluded frames "
                 f"{_fmt(occ)}%; per fold {folds}); paper {c[f'{key}_paper_pct']:.0f}%: "
-                f"direction {verdict}, size {reached}. By horizon: {by_h}"
+                f"**{verdict(red, c[f'{key}_paper_pct'])}**. By horizon: {by_h}"
             )
         if "accuracy_occluded_gain_pp" in c:
-            verdict = "holds" if c["accuracy_occluded_holds"] else "does NOT hold"
             gains = c["accuracy_occluded_gain_pp_by_fold"]
             folds = ", ".join(_fmt(g) for g in gains)
+            gain, paper = c.get("accuracy_occluded_gain_pct"), PAPER["accuracy_occluded_gain_pct"]
             lines.append(
                 f"- action accuracy on occluded frames: HMPO {_fmt(c['accuracy_occluded_hmpo'])}% vs "
                 f"baseline {_fmt(c['accuracy_occluded_baseline'])}% "
-                f"({_fmt(c['accuracy_occluded_gain_pp'])} pp; per fold {folds} pp, better in "
-                f"{c['accuracy_occluded_folds_better']} of {len(gains)} folds): {verdict}"
+                f"({_fmt(gain)}% relative, "
+                f"{_fmt(c['accuracy_occluded_gain_pp'])} pp; per fold {folds} pp, better in "
+                f"{c['accuracy_occluded_folds_better']} of {len(gains)} folds); paper "
+                f"+{paper:.0f}%: **{verdict(gain, paper)}**"
             )
     return "\n".join(lines)
 
@@ -240,7 +294,7 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
     paths["table_accuracy"] = out / "table_accuracy.md"
     paths["table_accuracy"].write_text(header + accuracy_table(results) + "\n")
     paths["claims"] = out / "claims.md"
-    paths["claims"].write_text(header + claims_text(results) + "\n")
+    paths["claims"].write_text(header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n")
     for name in results["datasets"]:
         paths[f"plot_{name}"] = plot_error_vs_time(results, name, out / f"error_vs_time_{name}.png")
     paths["results"] = out / "results.json"

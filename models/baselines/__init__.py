@@ -1,5 +1,7 @@
 """Baselines on the same frames as the networks: joint-angle EKF, zero and constant velocity,
-and the training split's mean future pose (what a predictor that ignores its input scores)."""
+and the training split's mean future pose (what a predictor that ignores its input scores);
+``ekf_tuned`` and ``constant_velocity_damped``, the EKF and constant-velocity families' members
+tuned on the training folds (:mod:`models.baselines.tuning`)."""
 
 from __future__ import annotations
 
@@ -10,11 +12,14 @@ import torch
 from models.baselines.ekf import JointAngleEKF
 from models.baselines.extrapolation import constant_velocity, zero_velocity
 from models.baselines.kinematics import SkeletonTree
+from models.baselines.tuning import TUNED, TunedBaseline, predict_tuned, tune_baseline
 from models.config import EKFConfig
 
 BASELINES: dict[str, str] = {
     "ekf": "Tracking + EKF",
+    "ekf_tuned": "Tracking + EKF, tuned",
     "constant_velocity": "Constant velocity",
+    "constant_velocity_damped": "Constant velocity, damped",
     "zero_velocity": "Zero velocity",
     "training_mean": "Training mean pose",
 }
@@ -29,11 +34,13 @@ def predict_baseline(
     mean_pose: torch.Tensor | None = None,
     ekf: EKFConfig | None = None,
     mean_future: torch.Tensor | None = None,
+    tuned: TunedBaseline | None = None,
 ) -> torch.Tensor:
     """Future joints (B, K, J, 3) of baseline ``name`` from a batch's skeleton history.
 
     ``mean_pose`` (J, 3) places joints never seen; ``mean_future`` (K, J, 3) is the
-    training mean future pose, the ``training_mean`` baseline's constant answer.
+    training mean future pose, the ``training_mean`` baseline's constant answer; ``tuned``
+    the parameters of a tuned baseline (:func:`tune_baseline` on the training folds).
     """
     skel = batch["skeleton"]
     vis = batch.get("skeleton_visible")
@@ -48,14 +55,21 @@ def predict_baseline(
         return mean_future.double().expand(skel.shape[0], -1, -1, -1)
     if name == "ekf":
         return JointAngleEKF(tree, dt, ekf).predict(skel, vis, pad, horizons, mean_pose)
+    if name in TUNED:
+        if tuned is None or tuned.name != name:
+            raise ValueError(f"the {name} baseline needs its tuned parameters")
+        return predict_tuned(tuned, batch, horizons, dt, tree, mean_pose, ekf)
     raise KeyError(f"unknown baseline {name!r}; known: {list(BASELINES)}")
 
 
 __all__ = [
     "BASELINES",
     "JointAngleEKF",
+    "TUNED",
     "SkeletonTree",
+    "TunedBaseline",
     "constant_velocity",
     "predict_baseline",
+    "tune_baseline",
     "zero_velocity",
 ]

@@ -25,6 +25,12 @@ Model (see :mod:`models.baselines.kinematics`):
   (bones never measured: the mean pose's direction, with a large variance),
   rates zero with ``initial_velocity_std`` / ``initial_angle_rate_std``.
 
+The forward run from the last filtered state to each horizon is the paper's constant
+rates by default; ``decay_s`` lets the rates relax to rest with that time constant
+(:func:`models.baselines.extrapolation.rate_integral`), the tuned EKF's motion model
+(:mod:`models.baselines.tuning`); :meth:`JointAngleEKF.predict_decays` gives several
+decays from one filter run.
+
 A skeleton translating is predicted exactly in the limit of small measurement
 noise; a bone turning at a constant rate in the plane of its basis is too with
 the iterated update (the classic EKF keeps a linearisation error of a few mm).
@@ -36,6 +42,7 @@ from collections.abc import Sequence
 
 import torch
 
+from models.baselines.extrapolation import rate_integral
 from models.baselines.kinematics import (
     SkeletonTree,
     bone_basis,
@@ -217,40 +224,66 @@ class JointAngleEKF:
         history_pad: torch.Tensor | None,
         horizons: Sequence[float],
         mean_pose: torch.Tensor | None = None,
+        decay_s: float | None = None,
     ) -> torch.Tensor:
-        """(B, H, J, 3) tracked history -> (B, K, J, 3) future joints at ``horizons`` (s)."""
-        out = []
+        """(B, H, J, 3) tracked history -> (B, K, J, 3) future joints at ``horizons`` (s);
+        ``decay_s``: the rates' time constant in the forward run (None: constant rates)."""
+        decays = (decay_s,)
+        return self.predict_decays(skeleton, visible, history_pad, horizons, decays, mean_pose)[0]
+
+    def predict_decays(
+        self,
+        skeleton: torch.Tensor,
+        visible: torch.Tensor | None,
+        history_pad: torch.Tensor | None,
+        horizons: Sequence[float],
+        decays: Sequence[float | None],
+        mean_pose: torch.Tensor | None = None,
+    ) -> list[torch.Tensor]:
+        """One filter run, one (B, K, J, 3) forward run per rate time constant of ``decays``."""
+        out: list[list[torch.Tensor]] = [[] for _ in decays]
         for s in range(0, skeleton.shape[0], self.chunk):
             sl = slice(s, s + self.chunk)
-            out.append(
-                self._predict_chunk(
-                    skeleton[sl],
-                    None if visible is None else visible[sl],
-                    None if history_pad is None else history_pad[sl],
-                    horizons,
-                    mean_pose,
-                )
+            preds = self._predict_chunk(
+                skeleton[sl],
+                None if visible is None else visible[sl],
+                None if history_pad is None else history_pad[sl],
+                horizons,
+                mean_pose,
+                decays,
             )
-        return torch.cat(out) if out else skeleton.new_zeros(0, len(horizons), *skeleton.shape[2:])
+            for o, p in zip(out, preds, strict=True):
+                o.append(p)
+        empty = skeleton.new_zeros(0, len(horizons), *skeleton.shape[2:]).double()
+        return [torch.cat(o) if o else empty for o in out]
 
-    def _predict_chunk(self, skeleton, visible, history_pad, horizons, mean_pose) -> torch.Tensor:
+    def _predict_chunk(
+        self, skeleton, visible, history_pad, horizons, mean_pose, decays
+    ) -> list[torch.Tensor]:
         x, _, lengths, basis, start = self.filter(skeleton, visible, history_pad, mean_pose)
         n, nb, h = self.n_pos, self.tree.n_bones, skeleton.shape[1]
-        out = []
-        for tau in horizons:
-            xt = x[:, :n] + float(tau) * x[:, n:]
-            out.append(
-                forward_kinematics(
-                    self.tree, xt[:, :3], xt[:, 3 : 3 + nb], xt[:, 3 + nb :], lengths, basis
-                )
-            )
-        pred = torch.stack(out, dim=1)
         # Histories without a single measurement have no track: the mean pose (or zeros).
         no_track = start >= h
+        fallback = None
         if no_track.any():
             skel = skeleton.double()
             pos, seen = last_seen(skel, observed_mask(skel, visible, history_pad))
             mp = None if mean_pose is None else mean_pose.double()
-            fallback = fill_unseen(pos, seen, mp)[:, None].expand_as(pred)
-            pred = torch.where(no_track[:, None, None, None], fallback, pred)
-        return pred
+            fallback = fill_unseen(pos, seen, mp)
+        preds = []
+        for decay_s in decays:
+            out = []
+            for travel in rate_integral(horizons, decay_s, x).tolist():
+                xt = x[:, :n] + travel * x[:, n:]
+                out.append(
+                    forward_kinematics(
+                        self.tree, xt[:, :3], xt[:, 3 : 3 + nb], xt[:, 3 + nb :], lengths, basis
+                    )
+                )
+            pred = torch.stack(out, dim=1)
+            if fallback is not None:
+                pred = torch.where(
+                    no_track[:, None, None, None], fallback[:, None].expand_as(pred), pred
+                )
+            preds.append(pred)
+        return preds

@@ -9,6 +9,12 @@ measured ones (:func:`models.pose.fill_unseen`).
 * constant velocity: a least-squares line through the measured positions
   against time, evaluated at each horizon; a joint in uniform motion is
   predicted exactly, and a joint measured once falls back to zero velocity.
+* damped constant velocity (``decay_s``): the line's velocity relaxes to rest with
+  time constant ``decay_s``, so a joint travels ``v * decay_s * (1 - exp(-t / decay_s))``
+  by horizon ``t`` (:func:`rate_integral`); ``decay_s = 0`` is zero velocity of the
+  line's current point. :func:`blend_toward` then moves each horizon's prediction
+  a share ``blend[k]`` of the way to the last measured pose (``blend = 1`` is zero
+  velocity exactly). Both are chosen on training folds (:mod:`models.baselines.tuning`).
 """
 
 from __future__ import annotations
@@ -23,6 +29,28 @@ from models.pose import fill_unseen, last_seen, observed_mask
 def _times(h: int, dt: float, like: torch.Tensor) -> torch.Tensor:
     # History frame i is (i - (H - 1)) * dt seconds from the current frame.
     return (torch.arange(h, dtype=like.dtype, device=like.device) - (h - 1)) * dt
+
+
+def rate_integral(
+    horizons: Sequence[float], decay_s: float | None, like: torch.Tensor
+) -> torch.Tensor:
+    """(K,) distance travelled per unit of current rate by each horizon: ``t`` for constant
+    rates (``decay_s`` None), ``decay_s * (1 - exp(-t / decay_s))`` for rates relaxing to
+    rest, 0 for ``decay_s == 0`` (no motion)."""
+    tau = torch.as_tensor(list(horizons), dtype=like.dtype, device=like.device)
+    if decay_s is None:
+        return tau
+    if decay_s < 0:
+        raise ValueError(f"decay_s must be >= 0 or None, not {decay_s}")
+    if decay_s == 0:
+        return torch.zeros_like(tau)
+    return decay_s * -torch.expm1(-tau / decay_s)
+
+
+def blend_toward(pred: torch.Tensor, last: torch.Tensor, blend: Sequence[float]) -> torch.Tensor:
+    """(B, K, J, 3) predictions moved a share ``blend[k]`` (0-1) of the way to ``last`` (B, J, 3)."""
+    w = torch.as_tensor(list(blend), dtype=pred.dtype, device=pred.device).view(1, -1, 1, 1)
+    return pred + w * (last[:, None].to(pred) - pred)
 
 
 def zero_velocity(
@@ -47,8 +75,10 @@ def constant_velocity(
     horizons: Sequence[float],
     dt: float,
     mean_pose: torch.Tensor | None = None,
+    decay_s: float | None = None,
 ) -> torch.Tensor:
-    """(B, H, J, 3) history -> (B, K, J, 3): least-squares linear motion per joint."""
+    """(B, H, J, 3) history -> (B, K, J, 3): least-squares linear motion per joint, its
+    velocity relaxing to rest with time constant ``decay_s`` (None: constant velocity)."""
     skel = skeleton.double()
     obs = observed_mask(skel, visible, history_pad)
     w = obs.double()[..., None]  # (B, H, J, 1)
@@ -61,8 +91,9 @@ def constant_velocity(
     var = (dt_ * dt_).sum(1)
     cov = (dt_ * (skel - p_mean[:, None])).sum(1)
     velocity = torch.where(var > 1e-12, cov / var.clamp(min=1e-12), torch.zeros_like(cov))
-    tau = torch.as_tensor(list(horizons), dtype=skel.dtype, device=skel.device)
-    future = p_mean[:, None] + velocity[:, None] * (tau.view(1, -1, 1, 1) - t_mean[:, None])
+    now = p_mean - velocity * t_mean  # the line at the current frame (t = 0)
+    travel = rate_integral(horizons, decay_s, skel).view(1, -1, 1, 1)
+    future = now[:, None] + velocity[:, None] * travel
     # Joints never measured: the filled last-seen pose, held still.
     pos, seen = last_seen(skel, obs)
     held = fill_unseen(pos, seen, None if mean_pose is None else mean_pose.double())
