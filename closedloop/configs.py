@@ -4,7 +4,9 @@ The paper's comparison is the first two: its baseline planner (no occlusion cost
 capsule radius) fed by the baseline predictor (the colour + depth network), against the
 occlusion-aware planner fed by HMPO. The others isolate one change each: the predictor
 under the aware planner, each planner term switched off under HMPO, the paper's tracking +
-EKF comparator, and the true future as an upper bound.
+EKF comparator and its tuned member (noise, rate decay and blend toward the last pose chosen
+on the training folds of each task's fold, :mod:`models.baselines.tuning`), and the true
+future as an upper bound.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from planner.config import PlannerConfig
 
 # Predictor names: a network variant of models.variants, a skeleton baseline, or "oracle".
 NETWORK_PREDICTORS = ("hmpo", "baseline")
-SKELETON_PREDICTORS = ("ekf", "constant_velocity")
+SKELETON_PREDICTORS = ("ekf", "ekf_tuned", "constant_velocity")
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,13 @@ CONFIGS: tuple[LoopConfig, ...] = (
     LoopConfig(
         "baseline_planner_ekf", "Baseline planner + tracking/EKF", BASELINE, "ekf", "reference"
     ),
+    LoopConfig(
+        "baseline_planner_ekf_tuned",
+        "Baseline planner + tracking/EKF, tuned",
+        BASELINE,
+        "ekf_tuned",
+        "reference",
+    ),  # fmt: skip
     LoopConfig("aware_oracle", "Aware planner + true future", AWARE, "oracle", "reference"),
 )
 

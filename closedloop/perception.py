@@ -166,14 +166,18 @@ def network_predictor(net) -> Predict:
     return predict
 
 
-def baseline_predictor(name: str, horizons, dt: float, tree, mean_pose, ekf=None) -> Predict:
-    """A skeleton baseline of :mod:`models.baselines` (``"ekf"``, ``"constant_velocity"``, ...);
-    confidence 1 for the joints seen now, 0 for the others."""
+def baseline_predictor(
+    name: str, horizons, dt: float, tree, mean_pose, ekf=None, tuned=None
+) -> Predict:
+    """A skeleton baseline of :mod:`models.baselines` (``"ekf"``, ``"ekf_tuned"``,
+    ``"constant_velocity"``, ...; a tuned one with its parameters ``tuned``, a
+    :class:`~models.baselines.TunedBaseline`); confidence 1 for the joints seen now, 0 for the
+    others."""
     from models.baselines import predict_baseline
 
     def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, None]:
         b = {k: batch[k].double() if k == "skeleton" else batch[k] for k in batch}
-        joints = predict_baseline(name, b, horizons, dt, tree, mean_pose, ekf)[0]
+        joints = predict_baseline(name, b, horizons, dt, tree, mean_pose, ekf, tuned=tuned)[0]
         seen = batch["skeleton_visible"][0, -1].numpy().astype(np.float64)
         return joints.double().numpy(), np.repeat(seen[None], len(horizons), axis=0), None
 

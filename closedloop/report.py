@@ -12,12 +12,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from closedloop.configs import CONFIGS
 from hmpo.atomic import atomic_write_json, atomic_write_text
+from hmpo.reference import PAPER
+from models.report import FAMILIES, VERDICT_RULE, verdict
 from renderers import JointState, RobotRenderer
 
-# Paper, section 6: HMPO vs tracking + EKF (51.6 -> 31.8 cm) and vs the baseline (64.0 cm).
-PAPER = {"hmpo_vs_ekf_pct": 38.0, "hmpo_vs_baseline_pct": 50.0}
+# The paper's effects come from hmpo.reference, the one verdict rule from models.report.
 MAIN = ("baseline", "hmpo")
+# The loop's members of the EKF family (models.report.FAMILIES): the paper's EKF and the
+# tuned one, both under the baseline planner.
+EKF_FAMILY = tuple(c.name for c in CONFIGS if c.predictor in FAMILIES["ekf"])
 
 
 def finite_or_none(value):
@@ -63,6 +68,34 @@ def table(results: dict) -> str:
     return "\n".join(rows)
 
 
+def tuned_note(results: dict) -> str:
+    """One line per fold: the tuned EKF's parameters and the folds they were chosen on."""
+    lines = []
+    for t in results.get("tuned_ekf_by_fold") or []:
+        noise = "" if t.get("noise_scale") is None else f", noise x{t['noise_scale']:g}"
+        decay = "constant rates" if t.get("decay_s") is None else f"decay {t['decay_s']:g} s"
+        folds = ", ".join(str(f) for f in t["training_folds"])
+        blend = ", ".join(f"{b:g}" for b in t["blend"])
+        lines.append(
+            f"- `ekf_tuned` for the tasks of fold {t['fold']}: tuned on folds {folds} "
+            f"({t['n_samples']} samples): {decay}{noise}, blend toward the last pose [{blend}]"
+        )
+    return "\n".join(lines)
+
+
+def stronger_ekf(configs: dict) -> str | None:
+    """The configuration of :data:`EKF_FAMILY` with the lower prediction error along the
+    executed motion (``pred_err_cm``; the paper's EKF on ties); None when none ran."""
+    present = [n for n in EKF_FAMILY if n in configs]
+    measured = [
+        n for n in present
+        if configs[n].get("pred_err_cm") is not None and math.isfinite(configs[n]["pred_err_cm"])
+    ]  # fmt: skip
+    if measured:
+        return min(measured, key=lambda n: configs[n]["pred_err_cm"])
+    return present[0] if present else None
+
+
 def reduction(a: float | None, b: float | None) -> float | None:
     """Relative reduction (%) of ``a`` against ``b``."""
     if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
@@ -83,15 +116,38 @@ def claims(results: dict) -> dict:
         out["hmpo_sees_more"] = h["occluded_share"] < b["occluded_share"]
         out["detour_m_baseline_vs_hmpo"] = [b["detour_m"], h["detour_m"]]
         out["action_accuracy_baseline_vs_hmpo"] = [b["action_accuracy"], h["action_accuracy"]]
-    if "hmpo" in c and "baseline_planner_ekf" in c:
-        out["pred_err_reduction_vs_ekf_pct"] = reduction(
-            c["hmpo"]["pred_err_cm"], c["baseline_planner_ekf"]["pred_err_cm"]
-        )
+    ekf = stronger_ekf(c)
+    if "hmpo" in c and ekf is not None:
+        # Against the stronger member of the EKF family; each member's figure kept too.
+        h = c["hmpo"]["pred_err_cm"]
+        out["pred_err_vs_ekf_against"] = ekf
+        out["pred_err_reduction_vs_ekf_pct"] = reduction(h, c[ekf]["pred_err_cm"])
+        out["pred_err_reduction_vs_ekf_pct_by_member"] = {
+            n: reduction(h, c[n]["pred_err_cm"]) for n in EKF_FAMILY if n in c
+        }
     if "hmpo" in c and "hmpo_no_occlusion_cost" in c:
         out["occlusion_cost_pred_err_reduction_pct"] = reduction(
             c["hmpo"]["pred_err_cm"], c["hmpo_no_occlusion_cost"]["pred_err_cm"]
         )
+    # One verdict per claim, by models.report.verdict (positive effect = the paper's direction).
+    if "pred_err_reduction_vs_ekf_pct" in out:
+        out["pred_err_vs_ekf_verdict"] = verdict(
+            out["pred_err_reduction_vs_ekf_pct"], PAPER["hmpo_vs_ekf_pct"]
+        )
+    if "pred_err_reduction_vs_baseline_pct" in out:
+        out["pred_err_vs_baseline_verdict"] = verdict(
+            out["pred_err_reduction_vs_baseline_pct"], PAPER["hmpo_vs_baseline_pct"]
+        )
+    if "collisions_baseline_vs_hmpo" in out:
+        b, h = out["collisions_baseline_vs_hmpo"]
+        out["collisions_verdict"] = verdict(_difference(b, h))
+        b, h = out["occluded_share_baseline_vs_hmpo"]
+        out["occluded_share_verdict"] = verdict(_difference(b, h))
     return out
+
+
+def _difference(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None else float(a) - float(b)
 
 
 def claims_text(results: dict) -> str:
@@ -99,30 +155,36 @@ def claims_text(results: dict) -> str:
     lines = []
     if "pred_err_reduction_vs_ekf_pct" in k:
         r = k["pred_err_reduction_vs_ekf_pct"]
+        against = k.get("pred_err_vs_ekf_against", "baseline_planner_ekf")
+        label = results["configs"].get(against, {}).get("label")
+        members = k.get("pred_err_reduction_vs_ekf_pct_by_member") or {}
+        each = ", ".join(f"`{n}` {fmt(v, 1)}%" for n, v in members.items())
         lines.append(
             f"- Prediction error along the executed motion, HMPO (aware planner) vs tracking + "
-            f"EKF (baseline planner): {fmt(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%)"
-            f": {'holds' if r is not None and r > 0 else 'does NOT hold'}."
+            f"EKF (baseline planner; the stronger member of the EKF family in the loop, "
+            f"`{against}`{f' ({label})' if label else ''}; by member: {each}): "
+            f"{fmt(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%): "
+            f"**{verdict(r, PAPER['hmpo_vs_ekf_pct'])}**."
         )
     if "pred_err_reduction_vs_baseline_pct" in k:
         r = k["pred_err_reduction_vs_baseline_pct"]
         lines.append(
             f"- Same, HMPO vs the baseline predictor with the baseline planner: {fmt(r, 1)}% "
             f"lower (paper: {PAPER['hmpo_vs_baseline_pct']:.0f}%): "
-            f"{'holds' if r is not None and r > 0 else 'does NOT hold'}."
+            f"**{verdict(r, PAPER['hmpo_vs_baseline_pct'])}**."
         )
     if "collisions_baseline_vs_hmpo" in k:
         b, h = k["collisions_baseline_vs_hmpo"]
         lines.append(
             f"- Collisions with the true person: baseline {fmt(b)} vs HMPO {fmt(h)} of tasks "
             f"(paper: the baseline collides when the arm occludes the person): "
-            f"{'holds' if k['baseline_collides_more'] else 'does NOT hold'}."
+            f"**{verdict(_difference(b, h))}**."
         )
         b, h = k["occluded_share_baseline_vs_hmpo"]
         lines.append(
             f"- Share of the person's joints the arm hides: baseline {fmt(b, 3)} vs HMPO "
             f"{fmt(h, 3)} (paper: the aware planner first clears the view): "
-            f"{'holds' if k['hmpo_sees_more'] else 'does NOT hold'}."
+            f"**{verdict(_difference(b, h))}**."
         )
         b, h = k["detour_m_baseline_vs_hmpo"]
         lines.append(
@@ -152,9 +214,14 @@ def write_report(out: Path, results: dict, tasks, curves, dataset, loop_configs,
         f"Closed loop on `{results['dataset']}` ({results['n_tasks']} tasks, seed "
         f"{results['seed']}, predictor config `{results['config']}`).\n\n"
     )
+    note = tuned_note(results)
     paths = {
-        "table": atomic_write_text(out / "table.md", header + table(results) + "\n"),
-        "claims": atomic_write_text(out / "claims.md", header + claims_text(results) + "\n"),
+        "table": atomic_write_text(
+            out / "table.md", header + table(results) + "\n" + (f"\n{note}\n" if note else "")
+        ),
+        "claims": atomic_write_text(
+            out / "claims.md", header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n"
+        ),
     }
     paths["separation"] = plot_separation(out / "separation.png", tasks, curves)
     paths["occlusion"] = plot_occlusion(out / "occlusion_share.png", curves, results)

@@ -7,7 +7,10 @@ every 0.5 s the camera renders the history window with the arm where it was, the
 predictor answers, the planner replans, the arm executes. Networks come from
 ``runs/train/<config>/<dataset>/<variant>/fold<k>`` (trained there first, through
 :func:`models.train.train_run`, when missing), so a task is only ever watched by models
-that never saw its sequence.
+that never saw its sequence. The tuned EKF of a task's fold is chosen the same way: by
+:func:`models.baselines.tune_baseline` on the samples of that fold's training folds
+(:func:`models.evaluate.training_folds`, exactly what the fold's networks were trained on),
+once per fold, and its parameters are recorded in ``results.json`` (``tuned_ekf_by_fold``).
 """
 
 from __future__ import annotations
@@ -33,8 +36,11 @@ from closedloop.perception import (
 from closedloop.tasks import Task, make_tasks
 from hmpo.robot import load_fetch
 from loaders.dataset import OcclusionDataset
+from models.baselines import TUNED, TunedBaseline, tune_baseline
 from models.config import Config, load_config
 from models.data import dataset_name
+from models.evaluate import training_folds
+from models.features import SampleStore
 from models.train import DEFAULT_CACHE, default_out, load_trained, train_run
 from planner.config import PlannerConfig
 from planner.kinematics import ArmModel
@@ -42,12 +48,51 @@ from planner.loop import run_loop
 
 
 class Predictors:
-    """Trained networks per (variant, fold), loaded (or trained) once."""
+    """Trained networks per (variant, fold), loaded (or trained) once; tuned baselines per
+    (name, fold), tuned once on that fold's training folds."""
 
     def __init__(self, source: str, config: Config, device: str, cache_dir, train_root, log):
         self.source, self.config, self.device = source, config, device
         self.cache_dir, self.train_root, self.log = cache_dir, train_root, log
         self._nets: dict[tuple[str, int], torch.nn.Module] = {}
+        self._tuned: dict[tuple[str, int], TunedBaseline] = {}
+        self._store: SampleStore | None = None
+        self.tuning_s = 0.0
+
+    @property
+    def store(self) -> SampleStore:
+        """The source's samples without image features (the evaluation's store, cached)."""
+        if self._store is None:
+            self._store = SampleStore.load_or_build(
+                self.source, self.config, {}, self.cache_dir, self.device, self.log
+            )
+        return self._store
+
+    def tuned(self, name: str, fold: int, tree) -> TunedBaseline:
+        """Parameters of tuned baseline ``name`` for tasks of ``fold``: chosen by
+        :func:`~models.baselines.tune_baseline` on the other folds' samples only."""
+        key = (name, int(fold))
+        if key not in self._tuned:
+            start = time.perf_counter()
+            folds = training_folds(self.store, int(fold))
+            c = self.config
+            params = tune_baseline(
+                name, folds, c.data.horizons, self.store.history_dt, tree, c.ekf, c.tuning
+            )
+            self.tuning_s += time.perf_counter() - start
+            self._tuned[key] = params
+            noise = "" if params.noise_scale is None else f", noise x{params.noise_scale:g}"
+            decay = "constant rates" if params.decay_s is None else f"{params.decay_s:g} s"
+            self.log(f"plan-eval: fold {fold}: {name} tuned on folds "
+                     f"{list(params.training_folds)}: decay {decay}{noise}, blend toward the "
+                     f"last pose {list(params.blend)}")  # fmt: skip
+        return self._tuned[key]
+
+    def tuned_by_fold(self, name: str) -> list[dict]:
+        """What :meth:`tuned` chose for ``name``, one entry per fold (as the evaluation's)."""
+        return [
+            {"fold": f, **p.to_dict()} for (n, f), p in sorted(self._tuned.items()) if n == name
+        ]
 
     def network(self, variant: str, fold: int):
         key = (variant, fold)
@@ -90,7 +135,8 @@ def perception_for(
     # Skeleton baselines place never-seen joints with the fold's training mean pose.
     mean_pose = predictors.network("hmpo", fold).mean_pose.double()
     dt = float(camera.dataset.history_dt)
-    predict = baseline_predictor(name, horizons, dt, tree, mean_pose, config.ekf)
+    tuned = predictors.tuned(name, fold, tree) if name in TUNED else None
+    predict = baseline_predictor(name, horizons, dt, tree, mean_pose, config.ekf, tuned)
     return Perception(camera, predict, horizons)
 
 
@@ -131,9 +177,12 @@ def plan_eval(
     tasks_s = time.perf_counter() - start
     log(f"plan-eval: {len(tasks)} tasks on {dataset_name(source)} ({tasks_s:.1f} s)")
     predictors = Predictors(source, config, device, cache_dir, train_root, log)
-    for fold in sorted({t.fold for t in tasks}):  # train or load before the timed loop
+    tuned_names = sorted({c.predictor for c in loop_configs if c.predictor in TUNED})
+    for fold in sorted({t.fold for t in tasks}):  # train or load (and tune) before the loop
         for variant in needed_networks(loop_configs):
             predictors.network(variant, fold)
+        for name in tuned_names:
+            predictors.tuned(name, fold, tree)
     episodes: dict[str, list[dict]] = {c.name: [] for c in loop_configs}
     curves: dict[str, list[EpisodeCurves]] = {c.name: [] for c in loop_configs}
     max_gap = 1.5 / dataset.fps  # neighbouring frames, one missing frame at most
@@ -161,6 +210,9 @@ def plan_eval(
         "horizons_s": list(config.data.horizons),
         "tasks": [_task_summary(t) for t in tasks],
         "configs": {c.name: summarize(c, episodes[c.name]) for c in loop_configs},
+        # The tuned EKF's parameters, one entry per task fold (empty when it did not run).
+        "tuned_ekf_by_fold": predictors.tuned_by_fold("ekf_tuned"),
+        "tuning_s": predictors.tuning_s,
         "episodes": episodes,
         "time_s": time.perf_counter() - start,
     }

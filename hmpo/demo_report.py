@@ -12,15 +12,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from closedloop.report import PAPER, fmt
+from closedloop.report import claims_text as loop_claims_text
+from closedloop.report import fmt
 from hmpo.atomic import atomic_write_text
-
-# Paper, Table I (error distance at 3 s, cm) and section 6's closed-loop claims.
-PAPER_TABLE_I = {
-    "ekf": {"Occlusion MoCap": 51.6},
-    "baseline": {"UTKinect": 91.3, "Watch-n-Patch": 116.0, "Occlusion MoCap": 64.0},
-    "hmpo": {"UTKinect": 61.9, "Watch-n-Patch": 76.8, "Occlusion MoCap": 31.8},
-}
+from hmpo.reference import PAPER, PAPER_ACCURACY_OCCLUDED, PAPER_TABLE_I, REAL_MOTION
+from loaders.motion import motion_table
+from models.report import VERDICT_RULE, verdict
+from models.report import claims_text as eval_claims_text
 
 
 def _load(path: Path) -> dict | None:
@@ -34,57 +32,66 @@ def _f(v, digits: int = 1) -> str:
     return fmt(v, digits)
 
 
-def _verdict(ok: bool | None) -> str:
-    return "-" if ok is None else ("reproduced" if ok else "**not reproduced**")
+def _pct(v) -> str:
+    return "-" if v is None else f"{v:+.1f}%"
 
 
 def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
+    """One row per claim: the paper's effect, this run's, and the verdict of
+    :func:`models.report.verdict` (effects signed so that positive is the paper's direction)."""
     rows = ["| claim (paper) | paper | this run | verdict |", "|---|---|---|---|"]
     if eval_results is not None:
+        models = {n: d["models"] for n, d in eval_results.get("datasets", {}).items()}
         for name, c in eval_results.get("claims", {}).items():
             for key, what in (("hmpo_vs_ekf", "tracking + EKF"), ("hmpo_vs_baseline", "baseline")):
                 if f"{key}_reduction_pct" in c:
-                    red = c[f"{key}_reduction_pct"]
+                    red, paper = c[f"{key}_reduction_pct"], c[f"{key}_paper_pct"]
+                    against = c.get(f"{key}_against", "ekf" if key == "hmpo_vs_ekf" else key)
+                    label = models.get(name, {}).get(against, {}).get("label", against)
+                    what_ = f"{what} (stronger member: {label})" if key == "hmpo_vs_ekf" else what
                     rows.append(
-                        f"| HMPO's 3 s error below {what} ({name}, cross-validated) | "
-                        f"-{c[f'{key}_paper_pct']:.0f}% | -{_f(red)}% | "
-                        f"{_verdict(c[f'{key}_reaches_paper'])} (direction "
-                        f"{'holds' if c[f'{key}_holds'] else 'fails'}) |"
+                        f"| HMPO's 3 s error below {what_} ({name}, cross-validated) | "
+                        f"-{paper:.0f}% | {_pct(None if red is None else -red)} | "
+                        f"{verdict(red, paper)} |"
                     )
             if "accuracy_occluded_gain_pp" in c:
-                g = c["accuracy_occluded_gain_pp"]
+                gain, paper = (
+                    c.get("accuracy_occluded_gain_pct"),
+                    PAPER["accuracy_occluded_gain_pct"],
+                )
                 rows.append(
                     f"| HMPO classifies occluded frames better than the baseline ({name}) | "
-                    f"up to +68% | {_f(g)} pp | {_verdict(c['accuracy_occluded_holds'])} |"
+                    f"+{paper:.0f}% ({PAPER_ACCURACY_OCCLUDED['hmpo']:.1f} vs "
+                    f"{PAPER_ACCURACY_OCCLUDED['baseline']:.1f}%) | {_pct(gain)} "
+                    f"({_f(c['accuracy_occluded_gain_pp'])} pp) | {verdict(gain, paper)} |"
                 )
     if loop_results is not None:
         k = loop_results.get("claims", {})
-        if (
-            k.get("pred_err_reduction_vs_ekf_pct") is not None
-            or "pred_err_reduction_vs_ekf_pct" in k
-        ):
-            r = k["pred_err_reduction_vs_ekf_pct"]
-            rows.append(
-                f"| closed loop: HMPO + aware planner predicts better than tracking/EKF | "
-                f"-38% | -{_f(r)}% | {_verdict(None if r is None else r >= 38.0)} |"
-            )
-        if "pred_err_reduction_vs_baseline_pct" in k:
-            r, paper = k["pred_err_reduction_vs_baseline_pct"], PAPER["hmpo_vs_baseline_pct"]
-            rows.append(
-                f"| closed loop: HMPO + aware planner predicts better than baseline + baseline "
-                f"planner | -{paper:.0f}% | -{_f(r)}% | "
-                f"{_verdict(None if r is None else r >= paper)} |"
-            )
+        for key, what, paper in (
+            ("pred_err_reduction_vs_ekf_pct",
+             f"tracking/EKF (stronger member: "
+             f"`{k.get('pred_err_vs_ekf_against', 'baseline_planner_ekf')}`)", "hmpo_vs_ekf_pct"),
+            ("pred_err_reduction_vs_baseline_pct", "baseline + baseline planner",
+             "hmpo_vs_baseline_pct"),
+        ):  # fmt: skip
+            if key in k:
+                r, p = k[key], PAPER[paper]
+                rows.append(
+                    f"| closed loop: HMPO + aware planner predicts better than {what} | "
+                    f"-{p:.0f}% | {_pct(None if r is None else -r)} | {verdict(r, p)} |"
+                )
         if "collisions_baseline_vs_hmpo" in k:
             b, h = k["collisions_baseline_vs_hmpo"]
+            effect = None if b is None or h is None else b - h
             rows.append(
                 f"| the baseline planner collides where the aware planner does not | baseline "
-                f"collides | {_f(b, 2)} vs {_f(h, 2)} | {_verdict(k['baseline_collides_more'])} |"
+                f"collides | {_f(b, 2)} vs {_f(h, 2)} | {verdict(effect)} |"
             )
             b, h = k["occluded_share_baseline_vs_hmpo"]
+            effect = None if b is None or h is None else b - h
             rows.append(
                 f"| the aware planner moves the arm out of the line of sight | less occlusion | "
-                f"{_f(b, 3)} vs {_f(h, 3)} | {_verdict(k['hmpo_sees_more'])} |"
+                f"{_f(b, 3)} vs {_f(h, 3)} | {verdict(effect)} |"
             )
     return "\n".join(rows)
 
@@ -98,7 +105,7 @@ def paper_table(eval_results: dict | None) -> str:
         "|---|---|---|---|---|",
     ]
     for name, d in eval_results["datasets"].items():
-        for m in ("ekf", "baseline", "hmpo"):
+        for m in ("ekf", "ekf_tuned", "zero_velocity", "baseline", "hmpo"):
             s = d["models"].get(m)
             if s is None:
                 continue
@@ -118,8 +125,11 @@ def _read(path: Path) -> str | None:
         return None
 
 
-def write_demo_report(runs: str | Path) -> Path:
-    """Write ``runs``/REPORT.md from what the demo chain left there; returns its path."""
+def write_demo_report(runs: str | Path, data_root: str | Path = "data/demo") -> Path:
+    """Write ``runs``/REPORT.md from what the demo chain left there; returns its path.
+
+    Its motion statistics are measured on the demo dataset at ``data_root``.
+    """
     runs = Path(runs)
     ev = _load(runs / "eval" / "results.json")
     loop = _load(runs / "plan_eval" / "results.json")
@@ -133,6 +143,8 @@ def write_demo_report(runs: str | Path) -> Path:
         "",
         "## Paper claims",
         "",
+        f"Verdicts: {VERDICT_RULE}",
+        "",
         claims_table(ev, loop),
         "",
         "## Augmented frames",
@@ -143,20 +155,23 @@ def write_demo_report(runs: str | Path) -> Path:
     else:
         parts += ["_No contact sheet (the augmentation did not run)._", ""]
     parts += ["## Predictors (Tables I and II, 5-fold cross-validation)", "", paper_table(ev), ""]
-    for name in ("table_error.md", "table_accuracy.md", "claims.md"):
+    for name in ("table_error.md", "table_accuracy.md"):
         text = _read(runs / "eval" / name)
         if text:
             parts += [text, ""]
+    if ev is not None and "claims" in ev:
+        parts += [eval_claims_text(ev), ""]
     for png in sorted((runs / "eval").glob("error_vs_time_*.png")):
         parts += [f"![error vs prediction time](eval/{png.name})", ""]
     parts += ["## Closed loop (planner + learned predictors)", ""]
     if loop is None:
         parts += ["_The closed-loop evaluation did not run._", ""]
     else:
-        for name in ("table.md", "claims.md"):
-            text = _read(runs / "plan_eval" / name)
-            if text:
-                parts += [text, ""]
+        text = _read(runs / "plan_eval" / "table.md")
+        if text:
+            parts += [text, ""]
+        if "claims" in loop:
+            parts += [loop_claims_text(loop), ""]
         separations = [t["straight_separation_m"] for t in loop["tasks"]]
         parts += [
             f"Tasks: {loop['n_tasks']} (best of {loop['candidates']} seeded draws each, the one "
@@ -175,4 +190,5 @@ def write_demo_report(runs: str | Path) -> Path:
             fig = loop.get("figures", {}).get(key)
             if fig:
                 parts += [f"![{caption}](plan_eval/{fig})", ""]
+    parts += ["## Motion statistics", "", motion_table(data_root, REAL_MOTION), ""]
     return atomic_write_text(runs / "REPORT.md", "\n".join(parts) + "\n")

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from dataset_fixtures import build_utkinect
 
 from closedloop.configs import BY_NAME, get_configs
@@ -34,13 +35,16 @@ from closedloop.perception import (
     network_predictor,
     occlusion_probe,
 )
-from closedloop.run import Predictors
+from closedloop.report import EKF_FAMILY, stronger_ekf
+from closedloop.report import claims as loop_claims
+from closedloop.report import claims_text as loop_claims_text
+from closedloop.run import Predictors, perception_for
 from closedloop.tasks import make_tasks
 from hmpo.demo.build import build_demo_dataset
 from hmpo.robot import load_fetch
 from hmpo.robot.ik import solve_arm_ik
 from loaders.dataset import OcclusionDataset
-from models.baselines import SkeletonTree
+from models.baselines import SkeletonTree, zero_velocity
 from models.config import load_config
 from pipeline.runner import run_job
 from pipeline.spec import JobSpec
@@ -204,11 +208,15 @@ def _perception(world, name, task):
         mean = world["predictors"].network("hmpo", task.fold).mean_pose.double()
         predict = baseline_predictor("ekf", horizons, 0.2, tree, mean, cfg.ekf)
         return Perception(camera, predict, horizons), camera
+    if name == "ekf_tuned":  # the loop's own path: tuned on the task fold's training folds
+        tree = SkeletonTree.from_joint_set(world["dataset"].joint_set)
+        c = BY_NAME["baseline_planner_ekf_tuned"]
+        return perception_for(c, camera, world["predictors"], cfg, tree), camera
     net = world["predictors"].network(name, task.fold)
     return Perception(camera, network_predictor(net), horizons, net.variant.image_channels), camera
 
 
-@pytest.mark.parametrize("predictor", ["hmpo", "ekf"])
+@pytest.mark.parametrize("predictor", ["hmpo", "ekf", "ekf_tuned"])
 def test_a_configuration_that_hides_the_person_lowers_confidence(world, predictor):
     task = world["tasks"][0]
     hiding = _occluding_start(world, task)
@@ -231,8 +239,9 @@ def test_a_configuration_that_hides_the_person_lowers_confidence(world, predicto
     assert conf_hiding.mean() < conf_clear.mean()
     # A hidden joint is trusted less than when the same joint is seen.
     assert conf_hiding[0][hidden_now].mean() < conf_clear[0][hidden_now].mean()
-    if predictor == "ekf":
+    if predictor in ("ekf", "ekf_tuned"):  # baselines: 1 for a joint seen now, 0 hidden
         assert (conf_hiding[:, hidden_now] == 0).all()
+        assert (conf_hiding[:, ~hidden_now] == 1).all()
     # The skeleton input had those joints zeroed, as in training.
     assert out["hiding"][0].joints.shape == (7, 25, 3)
 
@@ -350,3 +359,113 @@ def test_plan_eval_on_a_utkinect_dataset(tmp_path):
     assert hmpo["episodes"] == base["episodes"] == 1
     assert np.isfinite(hmpo["pred_err_cm"]) and np.isfinite(base["min_separation_m"])
     assert (out / "trajectory_pair.png").stat().st_size > 5_000
+
+
+# ------------------------------------------------------ the tuned EKF inside the loop
+def test_tuned_ekf_of_a_fold_never_reads_that_fold(world):
+    """The tuned EKF of fold 0's tasks is chosen on the other folds' samples, exactly the
+    ones fold 0's networks were trained on: changing fold 0's samples changes nothing."""
+    base, tree = world["base"], SkeletonTree.from_joint_set(world["dataset"].joint_set)
+    preds = Predictors(
+        str(world["manifests"]), world["config"], "cpu", base / "cache", base / "train", _quiet
+    )  # own store: the perturbation below stays in this test
+    store = preds.store
+    before = preds.tuned("ekf_tuned", 0, tree)
+    assert preds.tuned("ekf_tuned", 0, tree) is before  # tuned once per fold
+    others = tuple(sorted(int(f) for f in set(store.folds.tolist()) - {0}))
+    assert before.training_folds == others and len(others) >= 2
+    assert np.array_equal(np.flatnonzero(np.isin(store.folds, others)), store.indices("train", 0))
+    assert preds.tuned_by_fold("ekf_tuned") == [{"fold": 0, **before.to_dict()}]
+
+    def hold_still(idx):
+        # The future becomes the last measured pose (scored only for joints measured at all).
+        idx = torch.as_tensor(idx)
+        b = store.batch(idx, ())
+        held = zero_velocity(b["skeleton"].double(), b["skeleton_visible"], b["history_pad"],
+                             world["config"].data.horizons)  # fmt: skip
+        seen = torch.isfinite(held).all(-1)
+        meta = store.meta
+        meta["future_joints"][idx] = torch.nan_to_num(held).to(meta["future_joints"].dtype)
+        meta["future_joints_valid"][idx] = meta["future_joints_valid"][idx] & seen
+
+    held_out = store.indices("val", 0)
+    hold_still(held_out)
+    noise = torch.as_tensor(np.random.default_rng(0).normal(0.0, 0.5, (len(held_out), 1, 1, 3)))
+    rows = torch.as_tensor(held_out)
+    store.meta["skeleton"][rows] += noise.to(store.meta["skeleton"].dtype)
+    preds._tuned.clear()
+    assert preds.tuned("ekf_tuned", 0, tree) == before
+    # The same change on the training folds is read: zero velocity becomes the choice.
+    hold_still(store.indices("train", 0))
+    preds._tuned.clear()
+    assert preds.tuned("ekf_tuned", 0, tree).blend == (1.0,) * len(before.blend)
+
+
+def test_plan_eval_runs_the_tuned_ekf_and_checks_the_stronger_member(world):
+    from closedloop.cli import main
+
+    out = world["base"] / "plan_eval_ekf"
+    names = ["hmpo", "baseline_planner_ekf", "baseline_planner_ekf_tuned"]
+    args = [
+        "--manifests", str(world["manifests"]), "--config", "tiny", "--set", "eval.folds=[0]",
+        "--tasks", "2", "--candidates", "2", "--configs", ",".join(names),
+        "--out", str(out), "--train-root", str(world["base"] / "train"),
+        "--cache-dir", str(world["base"] / "cache"),
+    ]  # fmt: skip
+    assert main(args) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["configs"]) == set(names)
+    tuned = results["configs"]["baseline_planner_ekf_tuned"]
+    assert tuned["predictor"] == "ekf_tuned" and tuned["episodes"] == 2
+    assert np.isfinite(tuned["pred_err_cm"])
+    assert tuned["confidence_hidden"] in (0.0, None)  # as the paper's EKF: 0 for hidden joints
+    (entry,) = results["tuned_ekf_by_fold"]
+    assert entry["fold"] == 0 and 0 not in entry["training_folds"]
+    assert len(entry["blend"]) == len(results["horizons_s"])
+    k = results["claims"]
+    errs = {n: results["configs"][n]["pred_err_cm"] for n in EKF_FAMILY}
+    assert k["pred_err_vs_ekf_against"] == min(errs, key=errs.get)
+    assert set(k["pred_err_reduction_vs_ekf_pct_by_member"]) == set(EKF_FAMILY)
+    assert "baseline_planner_ekf_tuned" in (out / "table.md").read_text()
+    assert "tuned on folds" in (out / "table.md").read_text()
+    assert f"`{k['pred_err_vs_ekf_against']}`" in (out / "claims.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("paper_ekf", "tuned_ekf", "against", "expected"),
+    [
+        (55.0, 52.0, "baseline_planner_ekf_tuned", "direction only"),  # 3.8% vs 38%
+        (55.0, 90.0, "baseline_planner_ekf", "direction only"),  # 9.1%: the paper's is stronger
+        # 16.7%; against the paper's diverging EKF alone it would read 50%, "reproduced".
+        (100.0, 60.0, "baseline_planner_ekf_tuned", "direction only"),
+        (90.0, 85.0, "baseline_planner_ekf_tuned", "reproduced"),  # 41% vs 38%
+        (55.0, None, "baseline_planner_ekf", "direction only"),  # tuned not measured
+    ],
+)
+def test_loop_ekf_claim_is_checked_against_the_stronger_member(
+    paper_ekf, tuned_ekf, against, expected
+):
+    configs = {
+        "baseline": {"pred_err_cm": 80.0, "collision_rate": 0.2, "occluded_share": 0.3},
+        "hmpo": {"pred_err_cm": 50.0, "collision_rate": 0.1, "occluded_share": 0.1},
+        "baseline_planner_ekf": {"pred_err_cm": paper_ekf, "label": "Baseline planner + EKF"},
+        "baseline_planner_ekf_tuned": {"pred_err_cm": tuned_ekf, "label": "EKF, tuned"},
+    }
+    for c in configs.values():
+        c.update(detour_m=0.1, action_accuracy=0.5)
+    results = {"configs": configs}
+    assert stronger_ekf(configs) == against
+    k = results["claims"] = loop_claims(results)
+    assert k["pred_err_vs_ekf_against"] == against
+    stronger_err = configs[against]["pred_err_cm"]
+    assert k["pred_err_reduction_vs_ekf_pct"] == pytest.approx(
+        100 * (stronger_err - 50) / stronger_err
+    )
+    assert k["pred_err_vs_ekf_verdict"] == expected
+    # The paper's EKF's own figure is kept.
+    by_member = k["pred_err_reduction_vs_ekf_pct_by_member"]
+    assert by_member["baseline_planner_ekf"] == pytest.approx(100 * (paper_ekf - 50) / paper_ekf)
+    text = loop_claims_text(results)
+    ekf_line = next(line for line in text.splitlines() if "tracking + EKF" in line)
+    assert f"`{against}` ({configs[against]['label']})" in ekf_line
+    assert f"**{expected}**" in ekf_line and ekf_line.count("**") == 2
