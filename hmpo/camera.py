@@ -109,7 +109,7 @@ def _undistort(x: np.ndarray, y: np.ndarray, k1: float, k2: float) -> tuple[np.n
     return xu, yu
 
 
-# Intrinsics used by the original authors (docs: ../shared/specs/datasets.md).
+# Intrinsics used by the original authors (docs/datasets.md).
 UTKINECT_COLOUR = PinholeCamera(640, 480, 470.0, 470.0, 332.516, 289.056)
 UTKINECT_DEPTH = PinholeCamera(640, 480, 521.179, 493.033, 322.516, 259.056).scaled(0.5)
 WATCHNPATCH_COLOUR = PinholeCamera(1920, 1080, 1050.607, 1052.771, 983.721, 530.460)

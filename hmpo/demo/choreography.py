@@ -1,7 +1,7 @@
 """Takes of one person going about the demo room: walks between places and activities at them.
 
-A take alternates *walks* (DeepMimic's captured walk, played at 1.0-1.25x
-its speed: 1.0-1.2 m/s) with *activities* at the room's places
+A take alternates *walks* (DeepMimic's captured walk, played at 1.05-1.15x
+its speed: 1.03-1.13 m/s) with *activities* at the room's places
 (:data:`hmpo.demo.scene.PLACES`) or on a free spot of a stage, scripted by
 :mod:`hmpo.demo.activities`: take an item from the shelf, carry it to the
 table across from the robot and put it down, work at the table, take it back

@@ -5,7 +5,7 @@
     RGB/sXX_eYY/colorImg<N>.jpg     depth/sXX_eYY/depthImg<N>.xml
     joints/joints_sXX_eYY.txt       actionLabel.txt
 
-See ``shared/specs/datasets.md`` for the quirks handled here.
+See ``docs/datasets.md`` for the quirks handled here.
 """
 
 from __future__ import annotations
