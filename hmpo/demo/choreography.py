@@ -53,7 +53,15 @@ import numpy as np
 
 from hmpo.demo import activities, body, quat, retarget, scene
 from hmpo.demo.activities import CARRY, LABELS, WALK, Activity
-from hmpo.demo.mocap import LINK, HumanoidFK, MotionClip, Pose, load_clip
+from hmpo.demo.mocap import (
+    LINK,
+    REVOLUTE_JOINTS,
+    SPHERICAL_JOINTS,
+    HumanoidFK,
+    MotionClip,
+    Pose,
+    load_clip,
+)
 
 Y_UP_TO_Z_UP = quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), math.pi / 2)
 LOCOMOTION = "walk"
@@ -127,10 +135,11 @@ def _carry_arm() -> tuple[np.ndarray, float]:
     start["right"] = activities.HOLD_RIGHT
     posture = activities.Script(start, CARRY).sample(np.zeros(1))
     held = body.pose(posture)
-    return held.spherical[0, _RIGHT_SHOULDER], float(held.revolute[0, 1])
+    return held.spherical[0, _RIGHT_SHOULDER], float(held.revolute[0, _RIGHT_ELBOW])
 
 
-_RIGHT_SHOULDER = 4  # index of right_shoulder in SPHERICAL_JOINTS
+_RIGHT_SHOULDER = SPHERICAL_JOINTS.index("right_shoulder")
+_RIGHT_ELBOW = REVOLUTE_JOINTS.index("right_elbow")
 _CARRY_ARM = _carry_arm()
 
 
@@ -196,7 +205,7 @@ class ClipLibrary:
         if carry:
             spherical, revolute = pose.spherical.copy(), pose.revolute.copy()
             spherical[:, _RIGHT_SHOULDER] = _CARRY_ARM[0]
-            revolute[:, 1] = _CARRY_ARM[1]
+            revolute[:, _RIGHT_ELBOW] = _CARRY_ARM[1]
             pose = Pose(pose.root_pos, pose.root_quat, spherical, revolute)
         return pose
 
