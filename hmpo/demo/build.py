@@ -24,12 +24,12 @@ and code returns at once.
 
 Each worker process renders whole sequences with its own pybullet clients.
 Where the time goes, for one 300-frame sequence at ``scale=0.25`` (480x270
-colour, 128x106 depth) on one core, about 3.8 s in all: rendering 2.0 s
-(TinyRenderer draws only the person, in a window around it, over the room
-drawn once: 3.5 ms a frame far out, 7 ms close up, colour and depth
-together), planning the take and its forward kinematics 0.5 s, writing the
-rest (``body.mat``, SciPy writing 1800 MATLAB structs, most of it; JPEG and
-compressed depth MAT files).
+colour, 128x106 depth) on one core, about 6 s in all (measured 2026-12-17):
+rendering 3.5-5.5 s (TinyRenderer draws only the person and the item, in a
+window around them, over the room drawn once; the person at the table fills
+much of the image), planning the take and its forward kinematics 0.7-1.2 s,
+writing the rest (``body.mat``, SciPy writing 1800 MATLAB structs, most of it;
+JPEG and compressed depth MAT files).
 """
 
 from __future__ import annotations
