@@ -106,7 +106,6 @@ class Segment:
     phase: float  # clip time (s) at the first frame
     yaw: float  # rotation about world z applied to the clip (radians)
     origin: tuple[float, float]  # floor position of the clip's root at ``phase``
-    in_place: bool = False  # root drift removed
     rate: float = 1.0  # clip seconds per second
     carry: bool = False  # a walk with the item in the right hand
 
@@ -178,7 +177,6 @@ class ClipLibrary:
         name: str,
         phase: float,
         n: int,
-        in_place: bool = False,
         frames=None,
         rate: float = 1.0,
         carry: bool = False,
@@ -186,22 +184,12 @@ class ClipLibrary:
         """n poses of a clip at phase + rate k / fps (k < n, or k in ``frames``), in the
         clip frame (y up).
 
-        ``in_place`` takes away the clip's mean travel on the floor (per cycle,
-        for a looping clip), so that it ends about where it started; ``carry``
-        holds the right arm as it carries the item.
+        ``carry`` holds the right arm as it carries the item.
         """
         clip = self.clip(name)
         k = np.arange(n) if frames is None else np.asarray(frames)
         t = phase + rate * k / self.fps
         pose = clip.sample(t)
-        if in_place:
-            ends = clip.sample([0.0, clip.duration]).root_pos
-            velocity = (ends[1] - ends[0]) / clip.duration
-            velocity[1] = 0.0  # y is up: keep the height
-            # A one-shot clip holds its last pose after its end: so does the correction.
-            held = t if clip.loop else np.minimum(t, clip.duration)
-            root = pose.root_pos - held[:, None] * velocity
-            pose = Pose(root, pose.root_quat, pose.spherical, pose.revolute)
         if carry:
             spherical, revolute = pose.spherical.copy(), pose.revolute.copy()
             spherical[:, _RIGHT_SHOULDER] = _CARRY_ARM[0]
@@ -213,14 +201,13 @@ class ClipLibrary:
         """n + 1 poses of ``seg`` from one frame before its start: in the clip frame and
         turned by its yaw (origin 0), remembered: planning blends the same segments over
         and over."""
-        key = (seg.clip, seg.phase, n, seg.in_place, seg.yaw, seg.rate, seg.carry)
+        key = (seg.clip, seg.phase, n, seg.yaw, seg.rate, seg.carry)
         if key not in self._placed:
             if len(self._placed) >= 512:
                 self._placed.clear()
             pose = self.clip_pose(
-                seg.clip, seg.phase - seg.rate / self.fps, n + 1, seg.in_place,
-                rate=seg.rate, carry=seg.carry,
-            )  # fmt: skip
+                seg.clip, seg.phase - seg.rate / self.fps, n + 1, rate=seg.rate, carry=seg.carry
+            )
             self._placed[key] = pose, place(pose, seg.yaw, (0.0, 0.0))
         return self._placed[key]
 
@@ -229,14 +216,13 @@ class ClipLibrary:
         name: str,
         phase: float,
         n: int,
-        in_place: bool = False,
         frames=None,
         rate: float = 1.0,
         carry: bool = False,
     ) -> np.ndarray:
         """(n, 25, 3) Kinect joints of :meth:`clip_pose` in the z-up frame, the first root
         at the origin."""
-        pose = self.clip_pose(name, phase, n, in_place, frames, rate, carry)
+        pose = self.clip_pose(name, phase, n, frames, rate, carry)
         return retarget.kinect_joints(*self.fk.link_frames(place(pose, 0.0, (0.0, 0.0))))
 
     def labels(self, seg: Segment, k: np.ndarray) -> list[str]:
@@ -254,11 +240,6 @@ def place(pose: Pose, yaw: float, origin: tuple[float, float]) -> Pose:
     root = quat.rotate(turn, pose.root_pos)
     root[:, :2] += np.asarray(origin) - root[0, :2]
     return Pose(root, quat.multiply(turn, pose.root_quat), pose.spherical, pose.revolute)
-
-
-def _heading(pose: Pose) -> float:
-    """World heading of a z-up pose's first root (forward is the root's x axis)."""
-    return float(quat.yaw_about_z(pose.root_quat[0]))
 
 
 def _rotate_xy(points: np.ndarray, angle: np.ndarray) -> np.ndarray:
