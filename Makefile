@@ -19,12 +19,18 @@ TASKS ?= 48
 PLAN_SEED ?= 0
 PLAN_OUT ?= runs/plan_eval
 PLAN_ARGS ?=
+# The demo's pretrained image encoders (make pretrain): their own sequences (another seed).
+PRETRAIN_ROOT ?= data/demo_pretrain
+PRETRAIN_MANIFESTS ?= data/manifests/demo_pretrain
+PRETRAIN_SEQUENCES ?= 6
+PRETRAIN_EPOCHS ?= 6
+PRETRAIN_OUT ?= models/weights/demo_encoders.pt
 
 PY := $(VENV)/bin/python
 HMPO := $(VENV)/bin/hmpo
 STAMP := $(VENV)/.hmpo-installed
 
-.PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval clean
+.PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval pretrain clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -54,6 +60,17 @@ demo-data: venv
 demo: venv
 	$(HMPO) demo --root $(DEMO_ROOT) --workers $(WORKERS)
 
+# Reproduces models/weights/demo_encoders.pt from scratch (about 16 min on 2 cores): a
+# pretraining demo dataset from seed 1, augmented, then one encoder per image channel trained
+# on proxy tasks. The evaluated demo (seed 0) shares no sequence with it; hmpo eval checks.
+pretrain: venv
+	$(HMPO) demo-data --root $(PRETRAIN_ROOT) --seed 1 --sequences $(PRETRAIN_SEQUENCES) \
+		--workers $(WORKERS)
+	$(HMPO) augment --dataset demo --root $(PRETRAIN_ROOT) --out $(PRETRAIN_MANIFESTS) \
+		--workers $(WORKERS)
+	$(HMPO) pretrain --manifests $(PRETRAIN_MANIFESTS) --config demo --out $(PRETRAIN_OUT) \
+		--epochs $(PRETRAIN_EPOCHS) $(if $(wildcard data/manifests/demo),--disjoint-from data/manifests/demo,)
+
 inspect: venv
 	$(HMPO) inspect --dataset $(DATASET) --root $(DATA_ROOT)
 
@@ -78,7 +95,8 @@ eval: venv
 # the predictors of the tasks' folds first when runs/train lacks them.
 plan-eval: venv
 	$(HMPO) plan-eval --manifests $(MANIFESTS) --config $(CONFIG) --out $(PLAN_OUT) \
-		--tasks $(TASKS) --seed $(PLAN_SEED) --device $(DEVICE) $(PLAN_ARGS)
+		--tasks $(TASKS) --seed $(PLAN_SEED) --device $(DEVICE) --workers $(WORKERS) \
+		$(if $(wildcard runs/eval/results.json),--tuned-from runs/eval/results.json,) $(PLAN_ARGS)
 
 clean:
 	rm -rf runs .pytest_cache .ruff_cache

@@ -33,6 +33,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", default=None, help="feature cache (default runs/cache/features)")
     p.add_argument("--device", default="cpu", help="where missing predictors train")
     p.add_argument(
+        "--workers", type=int, default=1,
+        help="processes running the tasks' episodes (forked; the same results as 1)",
+    )  # fmt: skip
+    p.add_argument(
+        "--tuned-from", default=None, metavar="RESULTS_JSON",
+        help="hmpo eval's results.json on the same manifests and config: reuse the tuned "
+        "baselines it chose (entries that do not match are tuned here)",
+    )  # fmt: skip
+    p.add_argument(
         "--set", dest="overrides", action="append", type=key_value, default=[],
         metavar="KEY=VALUE", help="override a predictor config field, e.g. train.epochs=2",
     )  # fmt: skip
@@ -59,5 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         **({"cache_dir": args.cache_dir} if args.cache_dir else {}),
         device=args.device,
         overrides=dict(args.overrides),
+        workers=args.workers,
+        tuned_from=args.tuned_from,
     )
     return 0

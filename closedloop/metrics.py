@@ -144,6 +144,10 @@ class EpisodeCurves:
     hidden: np.ndarray  # (F,) share of the person's joints in view the arm hides
     frames: np.ndarray  # (F,) manifest frame index
     q_full: np.ndarray  # (F, 10) the robot at each of those frames
+    # (C, J) the first-horizon confidence the planner got for each joint at each cycle, and
+    # (C, J) whether the arm hid that joint then (the split of confidence_hidden / _seen).
+    confidence: np.ndarray | None = None
+    confidence_hidden: np.ndarray | None = None
 
 
 def episode_metrics(
@@ -184,7 +188,9 @@ def episode_metrics(
     replan = latency(loop.replan_ms)
     perceive = latency(loop.perceive_ms)
     cycle_frames, cycle_states = _cycle_states(loop, states_at, task, model)
-    conf_hidden, conf_seen = _confidence_split(loop, cycle_states)
+    confidence, conf_mask = cycle_confidences(loop, cycle_states)
+    conf_hidden = _mean_or_nan(confidence[conf_mask])
+    conf_seen = _mean_or_nan(confidence[~conf_mask])
     hits, counted = 0, 0
     if actions is not None and targets is not None:
         wanted = [targets(f, st) for f, st in zip(cycle_frames, cycle_states, strict=True)]
@@ -215,7 +221,9 @@ def episode_metrics(
         "action_hits": hits,
         "action_counted": counted,
     }
-    curves = EpisodeCurves(t, sep, grip, frame_times, hidden, frames, q_frames)
+    curves = EpisodeCurves(
+        t, sep, grip, frame_times, hidden, frames, q_frames, confidence, conf_mask
+    )
     return metrics, curves
 
 
@@ -236,13 +244,94 @@ def _cycle_states(loop: LoopResult, states_at, task: Task, model: ArmModel):
     return frames, states
 
 
-def _confidence_split(loop: LoopResult, cycle_states: list[np.ndarray]):
-    """Mean first-horizon confidence the predictor gave the joints the arm hid, and the rest."""
-    hid, seen = [], []
+def cycle_confidences(
+    loop: LoopResult, cycle_states: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(C, J) first-horizon confidence the predictor gave each joint at each cycle (1 where it
+    gives none, the oracle) and (C, J) whether the arm hid that joint in the frame seen then."""
+    conf, hid = [], []
     for p, states in zip(loop.predictions, cycle_states, strict=True):
-        hidden = states == JointState.OCCLUDED
+        hidden = np.asarray(states) == JointState.OCCLUDED
         c = p.confidence[1] if p.confidence is not None else np.ones(len(hidden))
-        hid += list(c[hidden])
-        seen += list(c[~hidden])
-    mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
-    return mean(hid), mean(seen)
+        conf.append(np.asarray(c, dtype=np.float64))
+        hid.append(hidden)
+    if not conf:
+        return np.zeros((0, 0)), np.zeros((0, 0), dtype=np.bool_)
+    return np.stack(conf), np.stack(hid)
+
+
+def _mean_or_nan(values: np.ndarray) -> float:
+    return float(np.mean(values)) if np.size(values) else float("nan")
+
+
+# Percentiles of the confidence spread (results.json: p10, p50, p90).
+SPREAD_PERCENTILES = (10, 50, 90)
+
+
+def spread(values: np.ndarray) -> dict:
+    """Distribution of ``values``: count, mean, std (population, ddof 0) and the
+    :data:`SPREAD_PERCENTILES` (numpy's linear interpolation); NaN for no values."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    out = {"n": int(v.size)}
+    if v.size == 0:
+        nan = float("nan")
+        return out | {"mean": nan, "std": nan} | {f"p{q}": nan for q in SPREAD_PERCENTILES}
+    out |= {"mean": float(v.mean()), "std": float(v.std())}
+    return out | {f"p{q}": float(np.percentile(v, q)) for q in SPREAD_PERCENTILES}
+
+
+def confidence_spread(confidence: list[np.ndarray], hidden: list[np.ndarray]) -> dict:
+    """The spread (:func:`spread`) of the per-joint confidences the planner received, pooled
+    over every cycle of every episode given (one (C, J) array each), for all joints and split
+    by whether the arm hid the joint at that cycle (``hidden``) or not (``seen``, which, as in
+    ``confidence_seen``, includes joints out of view)."""
+    c = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in confidence] or [[]])
+    h = np.concatenate([np.asarray(a, dtype=np.bool_).ravel() for a in hidden] or [[]])
+    h = h.astype(np.bool_)
+    return {"all": spread(c), "hidden": spread(c[h]), "seen": spread(c[~h])}
+
+
+# Resamples of the paired bootstrap, and the stream its generator draws from (combined with
+# the run's seed, so a run's intervals are reproducible and every pair resamples the same tasks).
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP_STREAM = 4_012
+
+
+def bootstrap_rng(seed: int) -> np.random.Generator:
+    """The bootstrap's generator for a run of seed ``seed``."""
+    return np.random.default_rng([BOOTSTRAP_STREAM, int(seed)])
+
+
+def bootstrap_mean_ci(
+    values: np.ndarray,
+    rng: np.random.Generator,
+    level: float = 0.95,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+) -> tuple[float, float, float]:
+    """Mean of ``values`` and its percentile bootstrap interval at ``level`` (resampling the
+    values with replacement); NaNs when there are none."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
+    tail = 100.0 * (1.0 - level) / 2.0
+    lo, hi = np.percentile(means, [tail, 100.0 - tail])
+    return float(v.mean()), float(lo), float(hi)
+
+
+def paired_differences(a: list[dict], b: list[dict], key: str) -> tuple[np.ndarray, list[int]]:
+    """Per-task ``a[key] - b[key]`` over the tasks both episode lists ran (matched by their
+    ``task`` number, in ``b``'s order; booleans count 1/0; non-finite pairs left out), and
+    those tasks."""
+    by_task = {e["task"]: e for e in a}
+    diff, tasks = [], []
+    for e in b:
+        other = by_task.get(e["task"])
+        if other is None or other.get(key) is None or e.get(key) is None:
+            continue
+        d = float(other[key]) - float(e[key])
+        if np.isfinite(d):
+            diff.append(d)
+            tasks.append(e["task"])
+    return np.array(diff, dtype=np.float64), tasks

@@ -112,6 +112,7 @@ class HeadCamera:
         batch["skeleton"] = torch.from_numpy(skeleton)
         batch["skeleton_visible"] = torch.from_numpy(visible)
         batch["history_pad"] = torch.from_numpy(pad)
+        batch["crop_window"] = torch.from_numpy(ds.crop_window(crops))
         return {k: v[None] for k, v in batch.items()}
 
 

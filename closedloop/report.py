@@ -2,6 +2,11 @@
 figures (separation over time per task, occlusion share over time, prediction error along
 the executed trajectories, and one baseline/HMPO trajectory pair drawn over the head
 camera's frames).
+
+Besides the per-configuration table, ``table.md`` shows the spread of the confidences the
+planner received (``confidence_spread`` of each configuration) and the paired effects of
+the ablations against HMPO (``ablation_effects``: per-task differences, mean and bootstrap
+interval, :data:`ABLATION_RULE`), which ``claims.md`` turns into one verdict per metric.
 """
 
 from __future__ import annotations
@@ -13,6 +18,13 @@ import cv2
 import numpy as np
 
 from closedloop.configs import CONFIGS
+from closedloop.metrics import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_STREAM,
+    bootstrap_mean_ci,
+    bootstrap_rng,
+    paired_differences,
+)
 from hmpo.atomic import atomic_write_json, atomic_write_text
 from hmpo.reference import PAPER
 from models.report import FAMILIES, VERDICT_RULE, verdict
@@ -40,6 +52,28 @@ def finite_or_none(value):
     return value
 
 
+# The paired ablation effects: each configuration of the "ablation" group against this one,
+# per task, on these per-episode metrics with the sign of the full system's expected effect
+# (switching a part off lowers the separation, hides more of the person, collides more).
+ABLATION_REFERENCE = "hmpo"
+ABLATION_METRICS = {
+    "min_separation_m": ("min separation", "m", -1),
+    "occluded_share": ("occluded share", "", 1),
+    "collision": ("collisions", "", 1),
+}
+CI_LEVEL = 0.95
+ABLATION_RULE = (
+    f"Ablations are paired: per task, the ablation's episode minus `{ABLATION_REFERENCE}`'s on "
+    f"the same task; the effect is the mean of those differences, with its "
+    f"{CI_LEVEL:.0%} percentile bootstrap interval over tasks ({BOOTSTRAP_RESAMPLES} "
+    f"resamples, seeded by the run's seed). The expected direction is the paper's: with the "
+    f"part switched off the minimum separation is smaller, the occluded share and the "
+    f"collisions larger. An effect counts as measured only when its interval excludes 0 "
+    f"(otherwise: no effect); its verdict is then the rule's, which needs the direction only "
+    f"(the paper gives no size)."
+)
+
+
 def fmt(v, digits: int = 2) -> str:
     """A number for a table: ``digits`` decimals, "-" for None or non-finite."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
@@ -65,6 +99,106 @@ def table(results: dict) -> str:
             f"{fmt(s['action_accuracy'], 3)} | "
             f"{fmt(s['replan_ms_median'], 1)} / {fmt(s['replan_ms_p95'], 1)} |"
         )
+    return "\n".join(rows)
+
+
+def spread_table(results: dict) -> str:
+    """The spread of the first-horizon confidences the planner received, one row per
+    configuration: p10 / p50 / p90 (std) over every joint of every replan, then split by
+    whether the arm hid the joint then; empty when no configuration has it."""
+    rows = [
+        "| configuration | confidence, all joints: p10 / p50 / p90 (std) | "
+        "hidden by the arm | seen (or out of view) |",
+        "|---|---|---|---|",
+    ]
+    for name, s in results["configs"].items():
+        sp = s.get("confidence_spread")
+        if not sp:
+            continue
+        cells = [
+            f"{fmt(d.get('p10'))} / {fmt(d.get('p50'))} / {fmt(d.get('p90'))} "
+            f"({fmt(d.get('std'))}, n {d.get('n', 0)})"
+            for d in (sp.get(k) or {} for k in ("all", "hidden", "seen"))
+        ]
+        rows.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(rows) if len(rows) > 2 else ""
+
+
+def ablation_effects(results: dict) -> dict:
+    """Paired effects of every "ablation" configuration against :data:`ABLATION_REFERENCE`
+    from the per-episode metrics of ``results["episodes"]`` (see :data:`ABLATION_RULE`);
+    empty when the reference or its episodes are missing."""
+    episodes = results.get("episodes") or {}
+    configs = results.get("configs") or {}
+    ref = episodes.get(ABLATION_REFERENCE)
+    if not ref:
+        return {}
+    seed = int(results.get("seed", 0))
+    pairs = {}
+    for name, s in configs.items():
+        if s.get("group") != "ablation" or not episodes.get(name):
+            continue
+        pair: dict = {"label": s.get("label"), "against": ABLATION_REFERENCE}
+        for key, (_, _, sign) in ABLATION_METRICS.items():
+            diff, tasks = paired_differences(episodes[name], ref, key)
+            # A fresh generator per pair and metric: every pair resamples the same tasks.
+            mean, lo, hi = bootstrap_mean_ci(diff, bootstrap_rng(seed), CI_LEVEL)
+            measured = bool(np.isfinite(lo) and (lo > 0 or hi < 0))
+            effect = None if not np.isfinite(mean) else (sign * mean if measured else 0.0)
+            pair[key] = {
+                "n_tasks": len(tasks),
+                "mean_diff": mean,
+                "ci": [lo, hi],
+                "ci_excludes_zero": measured,
+                "expected_sign": sign,
+                "expected_direction": bool(np.isfinite(mean) and sign * mean > 0),
+                "verdict": verdict(effect),
+            }
+        pairs[name] = pair
+    return {
+        "reference": ABLATION_REFERENCE,
+        "difference": f"ablation - {ABLATION_REFERENCE}, per task",
+        "ci_level": CI_LEVEL,
+        "resamples": BOOTSTRAP_RESAMPLES,
+        "bootstrap_seed": [BOOTSTRAP_STREAM, seed],
+        "pairs": pairs,
+    }
+
+
+def _signed(v, digits: int) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:+.{digits}f}"
+
+
+def _effect_cell(e: dict, digits: int) -> str:
+    lo, hi = e["ci"]
+    return f"{_signed(e['mean_diff'], digits)} [{_signed(lo, digits)}, {_signed(hi, digits)}]"
+
+
+_DIGITS = {"min_separation_m": 4, "occluded_share": 4, "collision": 3}
+
+
+def ablation_table(results: dict) -> str:
+    """The paired ablation effects as a table (empty without them)."""
+    pairs = (results.get("ablation_effects") or {}).get("pairs") or {}
+    if not pairs:
+        return ""
+    head = " | ".join(
+        f"{what}{f' ({unit})' if unit else ''}: mean [{CI_LEVEL:.0%} CI]"
+        for what, unit, _ in ABLATION_METRICS.values()
+    )
+    rows = [
+        f"| ablation - `{ABLATION_REFERENCE}`, paired per task | tasks | {head} |",
+        "|---|---|" + "---|" * len(ABLATION_METRICS),
+    ]
+    for name, p in pairs.items():
+        cells = " | ".join(
+            _effect_cell(p[k], _DIGITS[k]) + (" *" if p[k]["ci_excludes_zero"] else "")
+            for k in ABLATION_METRICS
+        )
+        n = p[next(iter(ABLATION_METRICS))]["n_tasks"]
+        rows.append(f"| `{name}` | {n} | {cells} |")
+    rows.append("")
+    rows.append("`*`: the interval excludes 0.")
     return "\n".join(rows)
 
 
@@ -203,24 +337,52 @@ def claims_text(results: dict) -> str:
             f"- The occlusion cost alone (HMPO with vs without it): prediction error "
             f"{fmt(r, 1)}% lower."
         )
+    lines += ablation_claims_text(results)
     return "\n".join(lines)
+
+
+def ablation_claims_text(results: dict) -> list[str]:
+    """One bullet per ablation: its paired effect on each metric and that metric's verdict
+    (:data:`ABLATION_RULE`); none without ``results["ablation_effects"]``."""
+    pairs = (results.get("ablation_effects") or {}).get("pairs") or {}
+    lines = []
+    for name, p in pairs.items():
+        parts = []
+        for key, (what, unit, _) in ABLATION_METRICS.items():
+            e = p[key]
+            unit_ = f" {unit}" if unit else ""
+            parts.append(f"{what} {_effect_cell(e, _DIGITS[key])}{unit_}: **{e['verdict']}**")
+        n = p[next(iter(ABLATION_METRICS))]["n_tasks"]
+        label = f" ({p['label']})" if p.get("label") else ""
+        lines.append(
+            f"- Ablation `{name}`{label} vs `{p['against']}`, paired over {n} tasks "
+            f"(ablation - {p['against']}, mean [{CI_LEVEL:.0%} bootstrap CI]): "
+            + "; ".join(parts) + "."
+        )  # fmt: skip
+    return lines
 
 
 def write_report(out: Path, results: dict, tasks, curves, dataset, loop_configs, model) -> dict:
     """Write everything into ``out``; returns the paths by name."""
     out.mkdir(parents=True, exist_ok=True)
+    results["ablation_effects"] = ablation_effects(results)
     results["claims"] = claims(results)
     header = (
         f"Closed loop on `{results['dataset']}` ({results['n_tasks']} tasks, seed "
         f"{results['seed']}, predictor config `{results['config']}`).\n\n"
     )
     note = tuned_note(results)
+    extra = "".join(
+        f"\n{part}\n" for part in (spread_table(results), ablation_table(results)) if part
+    )
+    rules = VERDICT_RULE + (f"\n\n{ABLATION_RULE}" if results["ablation_effects"] else "")
     paths = {
         "table": atomic_write_text(
-            out / "table.md", header + table(results) + "\n" + (f"\n{note}\n" if note else "")
+            out / "table.md",
+            header + table(results) + "\n" + (f"\n{note}\n" if note else "") + extra,
         ),
         "claims": atomic_write_text(
-            out / "claims.md", header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n"
+            out / "claims.md", header + rules + "\n\n" + claims_text(results) + "\n"
         ),
     }
     paths["separation"] = plot_separation(out / "separation.png", tasks, curves)

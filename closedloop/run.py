@@ -15,6 +15,8 @@ once per fold, and its parameters are recorded in ``results.json`` (``tuned_ekf_
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import time
 from pathlib import Path
@@ -24,7 +26,8 @@ import torch
 from tqdm import tqdm
 
 from closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
-from closedloop.metrics import ActionTargets, EpisodeCurves, episode_metrics
+from closedloop.metrics import ActionTargets, EpisodeCurves, confidence_spread, episode_metrics
+from closedloop.parallel import forked_imap
 from closedloop.perception import (
     HeadCamera,
     OraclePerception,
@@ -57,6 +60,7 @@ class Predictors:
         self._nets: dict[tuple[str, int], torch.nn.Module] = {}
         self._tuned: dict[tuple[str, int], TunedBaseline] = {}
         self._store: SampleStore | None = None
+        self._reused: dict[tuple[str, int], TunedBaseline] = {}
         self.tuning_s = 0.0
 
     @property
@@ -72,6 +76,9 @@ class Predictors:
         """Parameters of tuned baseline ``name`` for tasks of ``fold``: chosen by
         :func:`~models.baselines.tune_baseline` on the other folds' samples only."""
         key = (name, int(fold))
+        if key not in self._tuned and key in self._reused:
+            self._tuned[key] = self._reused[key]
+            self.log(f"plan-eval: fold {fold}: {name} as the evaluation tuned it")
         if key not in self._tuned:
             start = time.perf_counter()
             folds = training_folds(self.store, int(fold))
@@ -87,6 +94,53 @@ class Predictors:
                      f"{list(params.training_folds)}: decay {decay}{noise}, blend toward the "
                      f"last pose {list(params.blend)}")  # fmt: skip
         return self._tuned[key]
+
+    @property
+    def reused(self) -> list[tuple[str, int]]:
+        """(name, fold) of the tuned baselines taken from the evaluation and used."""
+        return sorted(k for k, v in self._tuned.items() if self._reused.get(k) is v)
+
+    def reuse_tuned(self, path: str | os.PathLike) -> list[tuple[str, int]]:
+        """Take the tuned baselines that ``hmpo eval`` chose (its ``results.json``,
+        ``tuned_by_fold``) instead of tuning again, where they are the very choice
+        :meth:`tuned` would make: the same manifests, the same data, EKF and tuning settings,
+        the same samples, and the folds :func:`~models.evaluate.training_folds` gives. Any
+        other entry (or file) is left out with a line in the log; returns what is reused."""
+        name = dataset_name(self.source)
+        try:
+            ev = json.loads(Path(path).read_text())
+            ds = ev["datasets"][name]
+            values = ev["config_values"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            self.log(f"plan-eval: {path}: no tuned baselines to reuse ({e!r}); tuning here")
+            return []
+        mine = self.config.to_dict()
+        why = []
+        if Path(str(ds.get("source"))).resolve() != Path(self.source).resolve():
+            why.append(f"other manifests ({ds.get('source')})")
+        why += [
+            f"other {k} settings" for k in ("data", "ekf", "tuning") if values.get(k) != mine[k]
+        ]
+        if not why and ds.get("n_samples") != len(self.store):
+            why.append(f"{ds.get('n_samples')} samples, not {len(self.store)}")
+        if why:
+            self.log(f"plan-eval: {path}: not reusing its tuned baselines: {', '.join(why)}")
+            return []
+        folds = sorted(int(f) for f in np.unique(self.store.folds))
+        for model, m in (ds.get("models") or {}).items():
+            for entry in m.get("tuned_by_fold") or []:
+                fold = int(entry["fold"])
+                fields = {k: v for k, v in entry.items() if k != "fold"}
+                params = TunedBaseline(**{
+                    k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()
+                })  # fmt: skip
+                if params.name != model or params.training_folds != tuple(
+                    f for f in folds if f != fold
+                ):
+                    self.log(f"plan-eval: {path}: not reusing {model} of fold {fold}")
+                    continue
+                self._reused[(model, fold)] = params
+        return sorted(self._reused)
 
     def tuned_by_fold(self, name: str) -> list[dict]:
         """What :meth:`tuned` chose for ``name``, one entry per fold (as the evaluation's)."""
@@ -155,8 +209,20 @@ def plan_eval(
     device: str = "cpu",
     overrides: dict | None = None,
     log=print,
+    workers: int = 1,
+    tuned_from: str | os.PathLike | None = None,
+    share_perception: bool = True,
 ) -> dict:
-    """Run the comparison and write ``out``/results.json, table.md and the figures."""
+    """Run the comparison and write ``out``/results.json, table.md and the figures.
+
+    ``workers`` > 1 draws the candidate tasks and runs the tasks' episodes in that many
+    forked processes (:mod:`closedloop.parallel`; the same tasks and episodes, the same
+    numbers: each depends on its own task and configuration only);
+    ``tuned_from``, the ``results.json`` of ``hmpo eval`` on the same manifests and settings,
+    gives the tuned baselines it chose instead of tuning them again (the same choice, see
+    :meth:`Predictors.reuse_tuned`). ``share_perception`` (default) computes a perception
+    that several configurations of a task get from the very same input once
+    (:class:`SharedPerception`; the same answers, so the same numbers)."""
     from closedloop.report import write_report
     from models.baselines import SkeletonTree
 
@@ -173,11 +239,16 @@ def plan_eval(
     probe = occlusion_probe(dataset)
     tree = SkeletonTree.from_joint_set(dataset.joint_set)
     start = time.perf_counter()
-    tasks = make_tasks(dataset, model, n_tasks, seed, tuple(folds or config.eval.folds), candidates)
+    tasks = make_tasks(
+        dataset, model, n_tasks, seed, tuple(folds or config.eval.folds), candidates,
+        workers=workers,
+    )  # fmt: skip
     tasks_s = time.perf_counter() - start
     log(f"plan-eval: {len(tasks)} tasks on {dataset_name(source)} ({tasks_s:.1f} s)")
     predictors = Predictors(source, config, device, cache_dir, train_root, log)
     tuned_names = sorted({c.predictor for c in loop_configs if c.predictor in TUNED})
+    if tuned_from is not None and tuned_names:
+        predictors.reuse_tuned(tuned_from)
     for fold in sorted({t.fold for t in tasks}):  # train or load (and tune) before the loop
         for variant in needed_networks(loop_configs):
             predictors.network(variant, fold)
@@ -186,20 +257,21 @@ def plan_eval(
     episodes: dict[str, list[dict]] = {c.name: [] for c in loop_configs}
     curves: dict[str, list[EpisodeCurves]] = {c.name: [] for c in loop_configs}
     max_gap = 1.5 / dataset.fps  # neighbouring frames, one missing frame at most
-    targets = ActionTargets(dataset)
+    _SHARED.update(
+        tasks=tasks, loop_configs=loop_configs, dataset=dataset, model=model, probe=probe,
+        predictors=predictors, config=config, tree=tree, max_gap=max_gap,
+        targets=ActionTargets(dataset), share_perception=bool(share_perception),
+    )  # fmt: skip
     bar = tqdm(total=len(tasks) * len(loop_configs), desc="plan-eval", unit="episode")
-    for task in tasks:
-        for c in loop_configs:
-            camera = HeadCamera(dataset, task, model, probe)
-            perceive = perception_for(c, camera, predictors, config, tree)
-            loop = run_loop(task.scene, model, c.planner, perceive)
-            m, curve = episode_metrics(
-                task, loop, model, camera.joint_states, max_gap, perceive.actions, targets
-            )
-            episodes[c.name].append(m)
-            curves[c.name].append(curve)
-            bar.update(1)
-    bar.close()
+    try:
+        for done in forked_imap(_task_episodes, range(len(tasks)), workers):
+            for c, (m, curve) in zip(loop_configs, done, strict=True):
+                episodes[c.name].append(m)
+                curves[c.name].append(curve)
+            bar.update(len(loop_configs))
+    finally:
+        _SHARED.clear()
+        bar.close()
     results = {
         "dataset": dataset_name(source),
         "manifests": source,
@@ -209,16 +281,85 @@ def plan_eval(
         "candidates": int(candidates),
         "horizons_s": list(config.data.horizons),
         "tasks": [_task_summary(t) for t in tasks],
-        "configs": {c.name: summarize(c, episodes[c.name]) for c in loop_configs},
+        "configs": {c.name: summarize(c, episodes[c.name], curves[c.name]) for c in loop_configs},
         # The tuned EKF's parameters, one entry per task fold (empty when it did not run).
         "tuned_ekf_by_fold": predictors.tuned_by_fold("ekf_tuned"),
         "tuning_s": predictors.tuning_s,
+        # Where the tuned baselines came from: None = tuned here, else the evaluation's file.
+        "tuned_from": str(tuned_from) if predictors.reused else None,
         "episodes": episodes,
         "time_s": time.perf_counter() - start,
     }
     write_report(Path(out), results, tasks, curves, dataset, loop_configs, model)
     log(f"plan-eval: wrote {Path(out) / 'results.json'} ({results['time_s']:.0f} s)")
     return results
+
+
+# What the episodes of plan_eval read, set before they run (and so inherited by the forked
+# workers of ``workers > 1``: networks, tuned baselines and tasks exist once, in the parent).
+_SHARED: dict = {}
+
+
+def _task_episodes(i: int) -> list[tuple[dict, EpisodeCurves]]:
+    """Every configuration's episode of task ``i``, in the order of the configurations; each
+    with a fresh camera, so an episode depends on nothing but its task and configuration
+    (perceptions with the very same input are computed once per task, :class:`SharedPerception`)."""
+    s = _SHARED
+    task, model = s["tasks"][i], s["model"]
+    deltas = s["dataset"].delta_timestamps  # the window's own sampling times
+    cache: dict | None = {} if s["share_perception"] else None
+    out = []
+    for c in s["loop_configs"]:
+        camera = HeadCamera(s["dataset"], task, model, s["probe"])
+        perceive = perception_for(c, camera, s["predictors"], s["config"], s["tree"])
+        shared = SharedPerception(perceive, cache, c.predictor, deltas)
+        loop = run_loop(task.scene, model, c.planner, shared if cache is not None else perceive)
+        if cache is not None:  # each perception's own computing time, a reused one's included
+            loop.perceive_ms = np.array(shared.ms, dtype=np.float64)
+        out.append(
+            episode_metrics(
+                task, loop, model, camera.joint_states, s["max_gap"], perceive.actions,
+                s["targets"],
+            )
+        )  # fmt: skip
+    return out
+
+
+class SharedPerception:
+    """``perceive(t, executed)`` of one configuration that reuses what another configuration
+    of the same task already perceived with the same predictor from the same input: the same
+    time and the arm at the same joint values at every frame of the history window (all that
+    :meth:`~closedloop.perception.HeadCamera.window` reads, so the predictor's answer is the
+    same). Configurations differing in the planner only see the very same view until their
+    arms part (at ``t = 0`` always, for whole episodes where a planner term changes nothing),
+    and the loop perceives twice at ``t = 0`` (the first plan and the first replan).
+
+    The planner gets a copy of the answer; the wrapped perceiver's ``seen`` and ``actions``
+    grow as if it had answered; :attr:`ms` keeps each answer's computing time (a reused one,
+    the time it took when computed), the episode's perception latency."""
+
+    def __init__(self, inner, cache: dict | None, predictor: str, deltas) -> None:
+        self.inner, self.cache, self.predictor, self.deltas = inner, cache, predictor, deltas
+        self.ms: list[float] = []
+
+    def __call__(self, t: float, executed):
+        q = np.ascontiguousarray(executed.at(t + self.deltas)[0], dtype=np.float64)
+        key = (self.predictor, float(t), q.tobytes())
+        hit = None if self.cache is None else self.cache.get(key)
+        if hit is None:
+            start = time.perf_counter()
+            prediction = self.inner(t, executed)
+            ms = 1e3 * (time.perf_counter() - start)
+            hit = (prediction, self.inner.seen[-1], self.inner.actions[-1], ms)
+            if self.cache is not None:
+                self.cache[key] = hit
+        else:
+            self.inner.seen.append(hit[1])
+            self.inner.actions.append(hit[2])
+        self.ms.append(hit[3])
+        p = hit[0]
+        conf = None if p.confidence is None else p.confidence.copy()
+        return dataclasses.replace(p, times=p.times.copy(), joints=p.joints.copy(), confidence=conf)
 
 
 def _task_summary(task: Task) -> dict:
@@ -251,8 +392,11 @@ def planner_terms(p: PlannerConfig) -> str:
     return f"{occ}, {radius}"
 
 
-def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
-    """Per-configuration figures over its episodes (the keys of results.json)."""
+def summarize(
+    config: LoopConfig, episodes: list[dict], curves: list[EpisodeCurves] | None = None
+) -> dict:
+    """Per-configuration figures over its episodes (the keys of results.json); with the
+    episodes' ``curves``, also the spread of the confidences the planner received."""
 
     def mean(key: str) -> float:
         v = np.array([e[key] for e in episodes], dtype=np.float64)
@@ -262,7 +406,7 @@ def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
     by_h = np.array(
         [[np.nan if v is None else v for v in e["pred_err_cm_by_horizon"]] for e in episodes]
     )
-    return {
+    out = {
         "label": config.label,
         "group": config.group,
         "planner": planner_terms(config.planner),
@@ -291,3 +435,10 @@ def summarize(config: LoopConfig, episodes: list[dict]) -> dict:
         "confidence_hidden": mean("confidence_hidden"),
         "confidence_seen": mean("confidence_seen"),
     }
+    if curves is not None:
+        # First-horizon confidences of every joint at every replan of every episode, pooled.
+        have = [c for c in curves if c.confidence is not None]
+        out["confidence_spread"] = confidence_spread(
+            [c.confidence for c in have], [c.confidence_hidden for c in have]
+        )
+    return out

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from closedloop.parallel import forked_imap
 from loaders.dataset import OcclusionDataset
 from planner.checks import sample_distances
 from planner.geometry import Boxes
@@ -105,8 +106,10 @@ def make_tasks(
     folds: tuple[int, ...] | None = None,
     candidates: int = 8,
     max_human_s: float = 12.0,
+    workers: int = 1,
 ) -> list[Task]:
-    """``n_tasks`` tasks on sequences of ``folds`` (default: all), cycling over sequences."""
+    """``n_tasks`` tasks on sequences of ``folds`` (default: all), cycling over sequences;
+    the candidates built in ``workers`` forked processes when > 1 (the same tasks)."""
     ix = dataset.index
     name = str(ix.info["dataset"])
     rng = np.random.default_rng(_seed(seed, name))
@@ -127,31 +130,54 @@ def make_tasks(
             f"({history_s + 6.0 + LOOKAHEAD_S:.1f} s)"
         )
     order = [usable[i] for i in rng.permutation(len(usable))]
-    bones = dataset.joint_set.bones
-    tasks = []
+    # Every candidate's start time first, in the order of the draws (task, then candidate):
+    # the candidates are then independent of each other and may be built anywhere.
+    draws = []
     for k in range(n_tasks):
         s = order[k % len(order)]
+        ts = ix.timestamp[ix.sequence_start[s] : ix.sequence_stop[s]]
+        lo, hi = ts[0] + history_s, ts[-1] - 6.0 - LOOKAHEAD_S
+        draws += [(s, k, c, float(rng.uniform(lo, hi))) for c in range(candidates)]
+    _CANDIDATES.update(
+        dataset=dataset, model=model, seq_folds=seq_folds, seed=seed,
+        bones=dataset.joint_set.bones, history_s=history_s, max_human_s=max_human_s,
+    )  # fmt: skip
+    try:
+        built = list(forked_imap(_draw_candidate, draws, workers))
+    finally:
+        _CANDIDATES.clear()
+    tasks = []
+    for k in range(n_tasks):
         best: Task | None = None
-        for c in range(candidates):
-            task = _candidate(dataset, model, s, seq_folds[s], k, c, rng, seed, bones, history_s,
-                              max_human_s)  # fmt: skip
+        for task in built[k * candidates : (k + 1) * candidates]:
             if task is not None and (
                 best is None or task.straight_separation_m < best.straight_separation_m
             ):
                 best = task
         if best is None:
+            s = order[k % len(order)]
             raise RuntimeError(f"{name}: no valid task on sequence {ix.sequences[s]}")
         tasks.append(best)
     return tasks
 
 
-def _candidate(dataset, model, s, fold, k, c, rng, seed, bones, history_s, max_human_s):
+# What _draw_candidate reads, set by make_tasks (and inherited by its forked workers).
+_CANDIDATES: dict = {}
+
+
+def _draw_candidate(draw: tuple[int, int, int, float]) -> Task | None:
+    s, k, c, t0 = draw
+    g = _CANDIDATES
+    return _candidate(
+        g["dataset"], g["model"], s, g["seq_folds"][s], k, c, t0, g["seed"], g["bones"],
+        g["history_s"], g["max_human_s"],
+    )  # fmt: skip
+
+
+def _candidate(dataset, model, s, fold, k, c, t0, seed, bones, history_s, max_human_s):
     ix = dataset.index
     start, stop = int(ix.sequence_start[s]), int(ix.sequence_stop[s])
     ts = ix.timestamp[start:stop]
-    lo = ts[0] + history_s
-    hi = ts[-1] - 6.0 - LOOKAHEAD_S
-    t0 = float(rng.uniform(lo, hi))
     first = start + int(np.searchsorted(ts, t0 - 1e-9))
     t0 = float(ix.timestamp[first])
     last = start + int(np.searchsorted(ts, t0 + max_human_s, side="right"))

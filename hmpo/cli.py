@@ -15,6 +15,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
     "augment": ("pipeline.cli:main", "build an augmented dataset's manifests"),
     "train": ("models.cli:train_main", "train one predictor variant on one fold"),
+    "pretrain": (
+        "models.cli:pretrain_main",
+        "pretrain the image encoders on proxy tasks (a split disjoint from evaluation)",
+    ),
     "eval": ("models.cli:eval_main", "5-fold evaluation: tables, error-vs-horizon plot, JSON"),
     "plan-eval": (
         "closedloop.cli:main",

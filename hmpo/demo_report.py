@@ -12,12 +12,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from closedloop.report import ABLATION_RULE, fmt
 from closedloop.report import claims_text as loop_claims_text
-from closedloop.report import fmt
 from hmpo.atomic import atomic_write_text
 from hmpo.reference import PAPER, PAPER_ACCURACY_OCCLUDED, PAPER_TABLE_I, REAL_MOTION
 from loaders.motion import motion_table
-from models.report import VERDICT_RULE, verdict
+from models.goals import goals_table
+from models.report import VERDICT_RULE, blanking_table, occlusion_table, probe_table, verdict
 from models.report import claims_text as eval_claims_text
 
 
@@ -93,7 +94,44 @@ def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
                 f"| the aware planner moves the arm out of the line of sight | less occlusion | "
                 f"{_f(b, 3)} vs {_f(h, 3)} | {verdict(effect)} |"
             )
+        rows += _ablation_rows(loop_results)
     return "\n".join(rows)
+
+
+# The planner's two uses of the confidences, switched off one at a time (closed loop).
+CONFIDENCE_ABLATIONS = {
+    "hmpo_fixed_radius": "confidence-scaled capsule radii",
+    "hmpo_no_confidence_weights": "confidence weights in the occlusion cost",
+}
+
+
+def _ablation_rows(loop_results: dict) -> list[str]:
+    """Rows of the claims table for :data:`CONFIDENCE_ABLATIONS`: the paired effect of
+    switching each off (closed loop, mean over tasks [95% bootstrap CI]) and its verdict by
+    :data:`closedloop.report.ABLATION_RULE`; none when the run has no paired effects."""
+    pairs = (loop_results.get("ablation_effects") or {}).get("pairs") or {}
+    rows = []
+    for name, what in CONFIDENCE_ABLATIONS.items():
+        p = pairs.get(name)
+        if p is None:
+            continue
+        for key, what_changes, expected, unit in (
+            ("min_separation_m", "min separation", "smaller separation", " m"),
+            ("occluded_share", "occluded share", "more occlusion", ""),
+        ):
+            e = p[key]
+            lo, hi = e["ci"]
+            rows.append(
+                f"| closed loop: switching off the {what} (`{name}`) changes {what_changes} "
+                f"(paired over tasks, mean [95% CI]) | {expected} | "
+                f"{_signed(e['mean_diff'], 4)}{unit} [{_signed(lo, 4)}, {_signed(hi, 4)}] | "
+                f"{e['verdict']} |"
+            )
+    return rows
+
+
+def _signed(v, digits: int) -> str:
+    return "-" if v is None or v != v else f"{v:+.{digits}f}"
 
 
 def paper_table(eval_results: dict | None) -> str:
@@ -123,6 +161,28 @@ def _read(path: Path) -> str | None:
         return path.read_text().strip()
     except OSError:
         return None
+
+
+def diagnostics_section(runs: Path, ev: dict | None) -> list[str]:
+    """Lines of the section on what the networks read: the occlusion head's AUC and Brier
+    skill, the error with the images blanked, and the feature probes (the evaluation's
+    ``table_occlusion.md``, ``table_blanking.md``, ``table_probe.md``, or the same tables
+    from ``results.json`` when the files are missing; a missing part is said to be)."""
+    parts = ["## What the networks read: occlusion head, blanked images, feature probes", ""]
+    for file, table, what in (
+        ("table_goals.md", goals_table, "goal checks"),
+        ("table_occlusion.md", occlusion_table, "occlusion-head scores"),
+        ("table_blanking.md", blanking_table, "input blanking"),
+        ("table_probe.md", probe_table, "feature probes"),
+    ):
+        text = _read(runs / "eval" / file)
+        if not text and ev is not None and ev.get("datasets"):
+            try:
+                text = table(ev)
+            except (KeyError, TypeError, ValueError):
+                text = None
+        parts += [text or f"_No {what} (not in this run's evaluation)._", ""]
+    return parts
 
 
 def write_demo_report(runs: str | Path, data_root: str | Path = "data/demo") -> Path:
@@ -163,6 +223,7 @@ def write_demo_report(runs: str | Path, data_root: str | Path = "data/demo") -> 
         parts += [eval_claims_text(ev), ""]
     for png in sorted((runs / "eval").glob("error_vs_time_*.png")):
         parts += [f"![error vs prediction time](eval/{png.name})", ""]
+    parts += diagnostics_section(runs, ev)
     parts += ["## Closed loop (planner + learned predictors)", ""]
     if loop is None:
         parts += ["_The closed-loop evaluation did not run._", ""]
@@ -170,6 +231,8 @@ def write_demo_report(runs: str | Path, data_root: str | Path = "data/demo") -> 
         text = _read(runs / "plan_eval" / "table.md")
         if text:
             parts += [text, ""]
+        if loop.get("ablation_effects"):
+            parts += [ABLATION_RULE, ""]
         if "claims" in loop:
             parts += [loop_claims_text(loop), ""]
         separations = [t["straight_separation_m"] for t in loop["tasks"]]

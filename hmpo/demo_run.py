@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
             [
                 "--manifests", str(args.manifests), "--config", "demo",
                 "--out", str(args.runs / "plan_eval"), "--tasks", str(args.tasks),
+                "--workers", str(args.workers),
+                "--tuned-from", str(args.runs / "eval" / "results.json"),
             ],
         ),
     ]  # fmt: skip

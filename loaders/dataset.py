@@ -13,6 +13,9 @@ Sample ``dataset[i]`` (dict of tensors; H history frames, S crop size, J joints,
 - ``skeleton`` (H, J, 3) float32 metres, colour optical frame, with joints the robot hides
   (``joint_state == occluded``) and missing (NaN) joints set to 0 as in the paper, and
   ``skeleton_visible`` (H, J) bool marking the joints kept (when "skeleton" is a channel).
+- ``crop_window`` (3,) float32: where the sample's colour crop lies in the full frame, its
+  centre (u / width, v / height) and side / width; a crop hides where in the frame the person
+  stands, which a full-frame image shows.
 - ``history_pad`` (H,) bool: the frame at ``t + delta`` lies before the sequence start; the
   first frame is repeated (LeRobot's ``delta_timestamps`` with padding).
 - ``future_joints`` (K, J, 3) float32: ground-truth joints of the frame nearest ``t + h``
@@ -192,6 +195,7 @@ class OcclusionDataset(Dataset):
         if "skeleton" in self.channels:
             sample.update(self._skeleton(window))
         sample["history_pad"] = torch.from_numpy(pad.copy())
+        sample["crop_window"] = torch.from_numpy(self.crop_window(self.crop_for(row)))
         sample.update(self._targets(row))
         return sample
 
@@ -236,6 +240,15 @@ class OcclusionDataset(Dataset):
         return crop_pair(
             box, self.crop, self.colour_camera, self.depth_camera, self.depth_to_colour
         )
+
+    def crop_window(self, crops: CropPair) -> np.ndarray:
+        """(3,) float32: the colour crop's centre (u / width, v / height) and side / width."""
+        roi, cam = crops.colour, self.colour_camera
+        return np.array(
+            [(roi.x0 + roi.width / 2) / cam.width, (roi.y0 + roi.height / 2) / cam.height,
+             roi.width / cam.width],
+            dtype=np.float32,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------------ skeleton
     def _skeleton(self, window: np.ndarray) -> dict[str, torch.Tensor]:

@@ -1,4 +1,4 @@
-"""``hmpo train`` and ``hmpo eval``: thin wrappers the ``hmpo`` command dispatches to."""
+"""``hmpo train``, ``hmpo pretrain`` and ``hmpo eval``: thin wrappers the ``hmpo`` command dispatches to."""
 
 from __future__ import annotations
 
@@ -13,5 +13,12 @@ def train_main(argv: list[str] | None = None) -> int:
 def eval_main(argv: list[str] | None = None) -> int:
     """``hmpo eval --manifests DIR [DIR...] --config demo --out runs/eval``."""
     from models.evaluate import main
+
+    return main(argv)
+
+
+def pretrain_main(argv: list[str] | None = None) -> int:
+    """``hmpo pretrain --manifests DIR --disjoint-from DIR --config demo --out FILE``."""
+    from models.pretrain import main
 
     return main(argv)

@@ -38,22 +38,25 @@ class DataConfig:
 class BackboneConfig:
     """The image encoders: one ResNet-18 per image channel.
 
-    ``trainable="auto"`` freezes the backbones when ``weights`` (a local
-    torchvision ResNet-18 state dict, ImageNet for the paper) is given and
-    trains them from scratch otherwise. Frozen backbones have their features
+    ``weights`` is a local torchvision ResNet-18 state dict (ImageNet for the paper, width
+    64 only); ``pretrained`` is an encoders file of ``hmpo pretrain`` (one encoder per image
+    channel, pretrained on proxy tasks on sequences disjoint from the evaluated ones,
+    :mod:`models.pretrain`). ``trainable="auto"`` freezes the backbones when either is
+    given and trains them from scratch otherwise. Frozen backbones have their features
     computed once and cached (``cache_features``).
     """
 
     width: int = 64
     features: int = 1000
     weights: str | None = None
+    pretrained: str | None = None
     trainable: bool | str = "auto"
     cache_features: bool = True
     extract_batch_size: int = 32
 
     def is_trainable(self) -> bool:
         if self.trainable == "auto":
-            return self.weights is None
+            return self.weights is None and self.pretrained is None
         if isinstance(self.trainable, bool):
             return self.trainable
         raise ValueError(
@@ -69,6 +72,9 @@ class NetworkConfig:
     lstm_hidden: int = 512
     lstm_layers: int = 1
     dropout: float = 0.2
+    # Image variants also see where their crop lies in the frame (``crop_window``): a crop
+    # around the person hides where in the room they stand, which the paper's full frames show.
+    crop_window: bool = True
 
 
 @dataclass
@@ -141,6 +147,8 @@ class EvalConfig:
         "training_mean",
     )
     batch_size: int = 64
+    # Processes that train the variants and folds at once (CPU, cached features only).
+    train_workers: int = 1
     note: str = ""
 
 

@@ -9,6 +9,11 @@ parameters chosen on that fold's training folds, :func:`tune_baselines`). Predic
 are pooled per model and summarised (:func:`models.metrics.summarize`); the
 report (:mod:`models.report`) writes the tables, the error-vs-time plots and
 ``results.json``.
+
+Besides the errors, per network: the occlusion head's AUC and Brier skill per horizon
+(against the training folds' hidden rate, :func:`models.metrics.occlusion_scores`), the
+error with its image channels blanked (:mod:`models.ablation`); per dataset with cached
+features, the linear feature probes of :mod:`models.probe`.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numpy as np
 import torch
 
 from hmpo.skeletons import JointSet, get_joint_set
+from models.ablation import blank_features, blanked_batches, blanked_summary
 from models.baselines import (
     BASELINES,
     TUNED,
@@ -35,10 +41,27 @@ from models.batches import CachedBatches, dataset_batches, pose_priors, to_devic
 from models.config import Config, load_config, parse_overrides
 from models.data import dataset_name, make_dataset
 from models.features import SampleStore
+from models.goals import goals, goals_table
 from models.losses import joint_valid_mask
-from models.metrics import error_distance, occluded_frames, summarize
+from models.metrics import (
+    error_distance,
+    hidden_rate,
+    occluded_frames,
+    occlusion_scores,
+    summarize,
+)
 from models.network import HMPONet
-from models.report import accuracy_table, claims, claims_text, error_table, write_report
+from models.probe import feature_probes, probe_targets
+from models.report import (
+    accuracy_table,
+    blanking_table,
+    claims,
+    claims_text,
+    error_table,
+    occlusion_table,
+    probe_table,
+    write_report,
+)
 from models.train import (
     DEFAULT_CACHE,
     build_encoder,
@@ -57,10 +80,13 @@ def _joint_set(name: str) -> JointSet:
 
 
 def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np.ndarray]:
-    """Per sample over ``batches``: d_err per horizon (m), predicted class, index, and the
-    occlusion head's hits / known joints (degree of occlusion > 0.5 against hidden)."""
+    """Per sample over ``batches``: d_err per horizon (m), predicted class, index, the
+    occlusion head's hits / known joints (degree of occlusion > 0.5 against hidden), its
+    (K, J) probabilities ``occlusion_prob`` (float32) and the (K, J) ``visibility``
+    targets (int8: 1 seen, 0 hidden, -1 unknown)."""
     model.eval().to(device)
-    parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("err", "pred", "index", "hit", "known")}
+    keys = ("err", "pred", "index", "hit", "known", "prob", "vis")
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
     with torch.no_grad():
         for b in batches:
             b = to_device(b, device)
@@ -73,6 +99,8 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
             hit = (out["occlusion"] > 0.5) == (b["visibility"] == 0)
             parts["hit"].append((hit & known).sum((1, 2)).cpu())
             parts["known"].append(known.sum((1, 2)).cpu())
+            parts["prob"].append(out["occlusion"].float().cpu())
+            parts["vis"].append(b["visibility"].to(torch.int8).cpu())
     cat = {k: torch.cat(v).numpy() for k, v in parts.items()}
     return {
         "err": cat["err"],
@@ -80,6 +108,8 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
         "index": cat["index"],
         "occlusion_hits": cat["hit"],
         "occlusion_known": cat["known"],
+        "occlusion_prob": cat["prob"],
+        "visibility": cat["vis"],
     }
 
 
@@ -106,6 +136,83 @@ def tune_baselines(
     return {
         n: tune_baseline(n, folds, horizons, dt, tree, config.ekf, config.tuning) for n in names
     }
+
+
+def probe_store(source: str, config: Config, store: SampleStore, log=print) -> dict:
+    """``{channel: {target: probe}}``: :func:`models.probe.feature_probes` of the cached
+    features of ``store`` against the targets of its samples (manifest rows
+    ``store.meta["index"]``). Empty for a source without a camera (synthetic), without
+    cached features, or with fewer than 3 folds (a cross-validated probe needs 3)."""
+    if not store.features:
+        return {}
+    n_folds = len(np.unique(store.folds))
+    if n_folds < 3:
+        log(f"eval: feature probes skipped: {n_folds} folds (a probe needs >= 3)")
+        return {}
+    ds = make_dataset(source, "all", 0, ("skeleton",), config.data)
+    targets = probe_targets(ds, store.meta["index"].numpy())
+    if not targets:
+        return {}
+    return feature_probes(store.features, targets, store.folds)
+
+
+def _blank_sets(channels: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    """What is blanked in each extra prediction: ``all`` image channels at once, then each
+    channel alone (the same prediction when there is only one)."""
+    sets = {"all": channels}
+    if len(channels) > 1:
+        sets.update({c: (c,) for c in channels})
+    return sets
+
+
+def _run_dir(
+    train_root: str | os.PathLike | None, config: Config, source: str, variant: str, fold: int
+) -> Path:
+    if train_root is None:
+        return default_out(config, source, variant, fold)
+    return Path(train_root) / config.name / dataset_name(source) / variant / f"fold{fold}"
+
+
+def _silent(*_args) -> None:
+    pass
+
+
+def _train_one(source: str, config: Config, variant: str, fold: int, run_dir: str,
+               cache_dir: str) -> dict:  # fmt: skip
+    return train_run(source, config, variant, fold, run_dir, "cpu", cache_dir, log=_silent)
+
+
+def train_in_parallel(
+    source: str,
+    config: Config,
+    runs: list[tuple[str, int, Path]],
+    cache_dir: str | os.PathLike,
+    workers: int,
+    log=print,
+) -> None:
+    """Train ``runs`` ((variant, fold, run directory)) in ``workers`` processes on the CPU.
+
+    With cached features a training is one thread of small matrix products, so one process
+    per core trains that many runs at once; each run is seeded by itself, so its weights do
+    not depend on ``workers`` or on the order. Finished runs are skipped by
+    :func:`~models.train.train_run`, so the evaluation loop then only loads them."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    log(f"eval: training {len(runs)} runs in {workers} processes")
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = {
+            pool.submit(_train_one, source, config, v, f, str(d), str(cache_dir)): (v, f)
+            for v, f, d in runs
+        }
+        for done, future in enumerate(as_completed(futures), start=1):
+            v, f = futures[future]
+            summary = future.result()
+            final = summary.get("final") or {}
+            err = final.get("val_err_cm_3s")
+            log(f"eval: trained {v} fold {f} ({done}/{len(runs)})"
+                + (f": err@3s {err:.1f} cm" if err is not None else ""))  # fmt: skip
 
 
 class _Pool:
@@ -143,12 +250,34 @@ def evaluate_dataset(
         "baselines_s": 0.0,
         "tuning_s": 0.0,
         "train_s": 0.0,
+        "probe_s": 0.0,
+        "blanking_s": 0.0,
     }
+    t0 = time.perf_counter()
+    probes = probe_store(source, config, store, log)
+    timing["probe_s"] = time.perf_counter() - t0
+    for c, by_target in probes.items():
+        gains = ", ".join(
+            f"{t} {p['gain']:.2f}" for t, p in by_target.items() if p["gain"] is not None
+        )
+        log(f"eval: feature probe {c}: gain {gains}")
+    crop = int(config.data.crop)
+    blanks = blank_features(encoders, crop, store.features) if cached else {}
     tree = SkeletonTree.from_joint_set(_joint_set(store.joint_set))
     horizons = config.data.horizons
     pools = {m: _Pool() for m in list(config.eval.baselines) + [v.name for v in variants]}
     training: dict[str, list[dict]] = {v.name: [] for v in variants}
     tuned_by_fold: dict[str, list[dict]] = {b: [] for b in config.eval.baselines if b in TUNED}
+    base_rates: list[list[float]] = []
+    if cached and device.type == "cpu" and config.eval.train_workers > 1:
+        t1 = time.perf_counter()
+        runs = [
+            (v.name, fold, _run_dir(train_root, config, source, v.name, fold))
+            for fold in config.eval.folds
+            for v in variants
+        ]
+        train_in_parallel(source, config, runs, cache_dir, config.eval.train_workers, log)
+        timing["train_s"] += time.perf_counter() - t1
     for fold in config.eval.folds:
         val_idx, train_idx = store.indices("val", fold), store.indices("train", fold)
         if len(val_idx) == 0 or len(train_idx) == 0:
@@ -162,6 +291,12 @@ def evaluate_dataset(
             "action": meta["action"].numpy(),
         }
         mean_pose, mean_future = pose_priors(CachedBatches(store, train_idx, (), 1024))
+        # The occlusion head's reference forecast: the training folds' hidden rate per horizon.
+        rate = [
+            np.nan if r is None else r for r in hidden_rate(store.meta["visibility"][train_idx])
+        ]
+        base_rates.append(rate)
+        base = np.tile(np.asarray(rate, dtype=np.float32), (len(val_idx), 1))
         t1 = time.perf_counter()
         tuned = tune_baselines(store, fold, config, tree)
         timing["tuning_s"] += time.perf_counter() - t1
@@ -188,11 +323,7 @@ def evaluate_dataset(
             pools[b].add(err=err, **common)
         timing["baselines_s"] += time.perf_counter() - t1
         for v in variants:
-            run_dir = (
-                Path(train_root) / config.name / name / v.name / f"fold{fold}"
-                if train_root is not None
-                else default_out(config, source, v.name, fold)
-            )
+            run_dir = _run_dir(train_root, config, source, v.name, fold)
             t2 = time.perf_counter()
             summary = train_run(
                 source, config, v.name, fold, run_dir, str(device), cache_dir, log=log, store=store
@@ -212,11 +343,29 @@ def evaluate_dataset(
             out = predict_model(model, batches, device)
             if not np.array_equal(out["index"], meta["index"].numpy()):
                 raise RuntimeError(f"{name} fold {fold}: {v.name} predicted other samples")
+            blanked = {}
+            t3 = time.perf_counter()
+            for key, blank in _blank_sets(v.image_channels).items():
+                if cached:
+                    plain = CachedBatches(store, val_idx, v.image_channels, config.eval.batch_size)
+                else:  # images are not rendered for the blanked channels: inserted blank
+                    keep = tuple(c for c in v.image_channels if c not in blank)
+                    ds = make_dataset(source, "val", fold, keep + ("skeleton",), config.data)
+                    plain = dataset_batches(ds, config.eval.batch_size, config.data.num_workers)
+                res = predict_model(model, blanked_batches(plain, blank, blanks, crop), device)
+                if not np.array_equal(res["index"], out["index"]):
+                    raise RuntimeError(f"{name} fold {fold}: {v.name} blanked other samples")
+                blanked[f"err_blank_{key}"] = res["err"]
+            timing["blanking_s"] += time.perf_counter() - t3
             pools[v.name].add(
                 err=out["err"],
                 pred_action=out["pred_action"],
                 occlusion_hits=out["occlusion_hits"],
                 occlusion_known=out["occlusion_known"],
+                occlusion_prob=out["occlusion_prob"],
+                visibility=out["visibility"],
+                occlusion_base=base,
+                **blanked,
                 **common,
             )
     models = {}
@@ -243,6 +392,13 @@ def evaluate_dataset(
             s["occlusion_joint_accuracy"] = (
                 float(100.0 * hits.sum() / known.sum()) if known.sum() else None
             )
+            scores = occlusion_scores(
+                pool.get("occlusion_prob"), pool.get("visibility"), pool.get("occlusion_base")
+            )
+            s["occlusion_auc_by_horizon"] = scores["auc"]
+            s["occlusion_brier_skill_by_horizon"] = scores["brier_skill"]
+            s["occlusion_base_rate_by_horizon"] = _mean_over_folds(base_rates)
+            s["blanked"] = _blanked(pool, VARIANTS[m].image_channels, horizons)
         models[m] = s
     return {
         "source": str(source),
@@ -252,7 +408,34 @@ def evaluate_dataset(
         "history_dt_s": store.history_dt,
         "timing": timing,
         "models": models,
+        "feature_probe": probes,
     }
+
+
+def _mean_over_folds(rates: list[list[float]]) -> list[float | None]:
+    """Per horizon, the mean over folds of the training folds' hidden rate."""
+    arr = np.asarray(rates, dtype=np.float64)
+    out = []
+    for k in range(arr.shape[1]):
+        col = arr[:, k][np.isfinite(arr[:, k])]
+        out.append(float(col.mean()) if len(col) else None)
+    return out
+
+
+def _blanked(pool: _Pool, channels: tuple[str, ...], horizons) -> dict:
+    """The blanked errors of one network (:func:`models.ablation.blanked_summary`): every
+    image channel blanked at once, and ``by_channel`` each one alone."""
+    if not channels or pool.get("err_blank_all") is None:
+        return {}
+    normal = pool.get("err")
+    out = blanked_summary(pool.get("err_blank_all"), normal, horizons)
+    out["channels"] = list(channels)
+    out["by_channel"] = {
+        c: blanked_summary(pool.get(f"err_blank_{c}" if len(channels) > 1 else "err_blank_all"),
+                           normal, horizons)
+        for c in channels
+    }  # fmt: skip
+    return out
 
 
 def evaluate(
@@ -289,6 +472,14 @@ def evaluate(
             "err_cm_3s_fold_std": "standard deviation of the per-fold means",
             "accuracy_std": "standard deviation over folds",
             "occluded": "augmented frame whose current skeleton has >= 1 joint hidden by the robot",
+            "occlusion_auc_by_horizon": "ROC AUC (ties half) of the occlusion head over future "
+            "joints of known visibility, per horizon",
+            "occlusion_brier_skill_by_horizon": "1 - Brier / Brier of the training folds' "
+            "hidden rate per horizon (occlusion_base_rate_by_horizon: its mean over folds)",
+            "blanked": "errors with the image channels replaced by blank images (colour 0, "
+            "depth 0, occlusion colour 1, occlusion depth 10 m); drop = blanked - normal (cm)",
+            "feature_probe": "ridge probe from the current frame's cached features, gain = "
+            "1 - SSE / SSE of the training mean on held-out folds",
         },
         "datasets": {},
     }
@@ -298,20 +489,33 @@ def evaluate(
             source, config, train_root, dev, cache_dir, log
         )
     results["claims"] = claims(results)
+    results["goals"] = {
+        name: [g.to_dict() for g in goals(results, name)] for name in results["datasets"]
+    }
     paths = write_report(results, out_dir)
     log(f"\neval: {protocol}; backbone: {results['backbone']}")
     log(error_table(results))
     log("")
     log(accuracy_table(results))
     log("")
+    for table in (occlusion_table(results), blanking_table(results), probe_table(results)):
+        log(table)
+        log("")
     log(claims_text(results))
+    log("")
+    log(goals_table(results))
     log("eval: wrote " + ", ".join(str(p) for p in paths.values()))
     return results
 
 
 def _backbone_note(config: Config) -> str:
     b = config.backbone
-    origin = f"torchvision weights from {b.weights}" if b.weights else "random initialisation"
+    if b.weights:
+        origin = f"torchvision weights from {b.weights}"
+    elif b.pretrained:
+        origin = f"pretrained on proxy tasks by hmpo pretrain ({b.pretrained})"
+    else:
+        origin = "random initialisation"
     mode = "trained end to end" if b.is_trainable() else "frozen (features cached)"
     return f"ResNet-18 width {b.width}, {b.features}-d features, {origin}, {mode}"
 

@@ -27,13 +27,25 @@ import torch
 from torch.utils.data import DataLoader
 
 from models.config import Config
-from models.data import collate, dataset_name, history_dt, make_dataset, sample_folds, source_digest
+from models.data import (
+    collate,
+    dataset_name,
+    history_dt,
+    is_synthetic,
+    make_dataset,
+    sample_folds,
+    source_digest,
+)
 from models.network import ImageEncoder
+from models.pretrain import check_disjoint, load_pretrained
 
+# Part of the cache key: a store written with other META_KEYS is not read back.
+STORE_VERSION = 2
 META_KEYS = (
     "skeleton",
     "skeleton_visible",
     "history_pad",
+    "crop_window",
     "future_joints",
     "future_joints_valid",
     "future_pad",
@@ -106,7 +118,10 @@ class SampleStore:
     # ----------------------------------------------------------------- building
     @staticmethod
     def _key(source: str, config: Config) -> str:
-        blob = f"{source_digest(source)}:{config.digest('data')}:{config.backbone.features}"
+        blob = (
+            f"{STORE_VERSION}:{source_digest(source)}:{config.digest('data')}:"
+            f"{config.backbone.features}"
+        )
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     @classmethod
@@ -119,7 +134,13 @@ class SampleStore:
         device: torch.device | str = "cpu",
         log=print,
     ) -> SampleStore:
-        """Load what is cached for ``source``; render and encode the channels that are not."""
+        """Load what is cached for ``source``; render and encode the channels that are not.
+
+        With pretrained encoders (``backbone.pretrained``) a source sharing a sequence with
+        their pretraining split is refused (:class:`models.pretrain.LeakError`)."""
+        if config.backbone.pretrained and encoders and not is_synthetic(source):
+            blob = load_pretrained(config.backbone.pretrained)
+            check_disjoint(blob["pretraining"]["sequence_digests"], source)
         cache_dir = Path(cache_dir)
         stem = f"{dataset_name(source)}-{cls._key(source, config)}"
         meta_path = cache_dir / f"{stem}-meta.pt"

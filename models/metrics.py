@@ -15,6 +15,14 @@ Summaries pool the validation samples of all folds: ``*_mean`` and ``*_std``
 of errors are over samples (the spread of d_err, like the paper's
 parentheses); accuracy is pooled over labelled samples and its ``std`` is over
 folds (one accuracy per fold).
+
+The occlusion head (probability that the robot hides a joint at each horizon) is scored
+per horizon over joints with known visibility (``visibility >= 0``; hidden is
+``visibility == 0``) by its ROC AUC (:func:`occlusion_auc`: how well it ranks hidden
+joints above seen ones, 0.5 = chance) and its Brier skill (:func:`brier_skill`: ``1 -
+Brier / Brier of the base rate``), the reference predicting, for every joint, the hidden
+rate of that horizon on the *training* folds (:func:`hidden_rate`), never the validation
+fold's own rate.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+from scipy.stats import rankdata
 
 CM = 100.0
 
@@ -118,3 +127,65 @@ def relative_reduction(new: float | None, old: float | None) -> float | None:
     if new is None or old is None or old == 0 or not math.isfinite(old):
         return None
     return float(100.0 * (1.0 - new / old))
+
+
+def occlusion_auc(prob: np.ndarray, hidden: np.ndarray) -> float | None:
+    """ROC AUC of scores ``prob`` for the 0/1 labels ``hidden`` (any equal shapes): the
+    probability that a random hidden joint scores above a random seen one, ties counted
+    half (average ranks, the Mann-Whitney U statistic). ``None`` with one class only."""
+    prob = np.asarray(prob, dtype=np.float64).ravel()
+    hidden = np.asarray(hidden, dtype=bool).ravel()
+    n_pos = int(hidden.sum())
+    n_neg = len(hidden) - n_pos
+    if n_pos == 0 or n_neg == 0:
+        return None
+    ranks = rankdata(prob)  # ties get their average rank
+    u = ranks[hidden].sum() - n_pos * (n_pos + 1) / 2.0
+    return float(u / (n_pos * n_neg))
+
+
+def brier_skill(
+    prob: np.ndarray, hidden: np.ndarray, base_rate: float | np.ndarray
+) -> float | None:
+    """``1 - Brier(prob) / Brier(base_rate)`` for the 0/1 labels ``hidden``.
+
+    ``base_rate`` is the reference forecast (a scalar, or an array broadcast against
+    ``prob``); it must come from the *training* data (:func:`hidden_rate` of the training
+    folds), not from ``hidden`` itself. 1 = perfect, 0 = no better than the base rate,
+    < 0 = worse. ``None`` without samples, without a reference (NaN) or when the reference
+    is exact (Brier 0)."""
+    prob = np.asarray(prob, dtype=np.float64)
+    hidden = np.asarray(hidden, dtype=np.float64)
+    if prob.size == 0:
+        return None
+    base = np.broadcast_to(np.asarray(base_rate, dtype=np.float64), prob.shape)
+    reference = float(((base - hidden) ** 2).mean())
+    if not math.isfinite(reference) or reference == 0.0:
+        return None
+    return float(1.0 - ((prob - hidden) ** 2).mean() / reference)
+
+
+def hidden_rate(visibility: np.ndarray | torch.Tensor) -> list[float | None]:
+    """Per horizon, the share of joints with known visibility that are hidden, from
+    (N, K, J) ``visibility`` (1 seen, 0 hidden, -1 unknown); ``None`` where none is known."""
+    vis = np.asarray(visibility)
+    known = (vis >= 0).sum((0, 2))
+    hidden = (vis == 0).sum((0, 2))
+    return [float(h / n) if n else None for h, n in zip(hidden, known, strict=True)]
+
+
+def occlusion_scores(
+    prob: np.ndarray, visibility: np.ndarray, base_rate: np.ndarray
+) -> dict[str, list[float | None]]:
+    """Per horizon AUC and Brier skill of (N, K, J) occlusion probabilities against (N, K, J)
+    ``visibility``, over known joints; ``base_rate`` (N, K) is each sample's reference (the
+    hidden rate of the training folds of the fold it was validated in)."""
+    prob, vis = np.asarray(prob), np.asarray(visibility)
+    base = np.broadcast_to(np.asarray(base_rate, dtype=np.float64)[..., None], prob.shape)
+    auc, skill = [], []
+    for k in range(prob.shape[1]):
+        known = vis[:, k] >= 0
+        p, h, b = prob[:, k][known], vis[:, k][known] == 0, base[:, k][known]
+        auc.append(occlusion_auc(p, h))
+        skill.append(brier_skill(p, h, b) if len(p) else None)
+    return {"auc": auc, "brier_skill": skill}

@@ -2,9 +2,10 @@
 
 Per history frame: a ResNet-18 feature vector (1,000-d) of each image channel
 the variant uses (colour, depth, occlusion colour, occlusion depth; one
-backbone each) and, for skeleton variants, the tracked skeleton vector
-(x, y, z per joint, hidden joints zeroed), concatenated into a fully connected
-layer of 1,000 and an LSTM. From the LSTM state at the current frame:
+backbone each), for skeleton variants the tracked skeleton vector (x, y, z
+per joint, hidden joints zeroed) and, for image variants, where the crop lies
+in the frame (``crop_window``, see :class:`~models.config.NetworkConfig`),
+concatenated into a fully connected layer of 1,000 and an LSTM. From the LSTM state at the current frame:
 
 * ``action_logits`` (B, C): every class of the dataset including ``occluded``;
 * ``joints`` (B, K, J, 3): future joint positions at the K horizons;
@@ -114,7 +115,12 @@ class HMPONet(nn.Module):
                 load_torchvision_weights(enc.backbone, backbone.weights)
             enc.requires_grad_(self.backbone_trainable)
         n_feat = backbone.features
-        in_dim = n_feat * len(self.encoders) + (3 * n_joints if variant.uses_skeleton else 0)
+        self.uses_crop_window = bool(network.crop_window and self.encoders)
+        in_dim = (
+            n_feat * len(self.encoders)
+            + (3 * n_joints if variant.uses_skeleton else 0)
+            + (3 if self.uses_crop_window else 0)
+        )
         # Standardisation of frozen features, fitted on the training split (identity otherwise).
         self.register_buffer("feature_mean", torch.zeros(len(self.encoders), n_feat))
         self.register_buffer("feature_std", torch.ones(len(self.encoders), n_feat))
@@ -185,6 +191,9 @@ class HMPONet(nn.Module):
         if self.variant.uses_skeleton:
             skel = batch["skeleton"].float()
             parts.append(skel.flatten(2))
+        if self.uses_crop_window:
+            h = parts[0].shape[1]
+            parts.append(batch["crop_window"].float()[:, None].expand(-1, h, -1))
         x = torch.cat(parts, dim=-1)
         pad = batch.get("history_pad")
         if pad is not None:

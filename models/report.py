@@ -10,6 +10,13 @@ Files written into the output folder:
   occlusion (> 0.5) matches the joint being hidden;
 * ``error_vs_time_<dataset>.png``: d_err against prediction time 0.5-3 s for every
   model and baseline, occluded and visible frames side by side (the paper's figure);
+* ``table_occlusion.md``: per network and horizon, the occlusion head's ROC AUC and Brier
+  skill over the training folds' hidden rate;
+* ``table_blanking.md``: per network, the 3 s error with its image channels blanked
+  (:mod:`models.ablation`), all at once and one at a time, and the check that blanking
+  makes every variant worse;
+* ``table_probe.md``: the linear feature probes (:mod:`models.probe`), gain per image
+  channel and target;
 * ``claims.md`` and ``results.json`` (every number; schema in the README).
 """
 
@@ -21,6 +28,7 @@ import os
 from pathlib import Path
 
 from hmpo.reference import PAPER
+from models.goals import goals_table
 from models.metrics import relative_reduction
 
 # The baseline families: a claim against a family is checked against its stronger member.
@@ -113,6 +121,121 @@ def accuracy_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def occlusion_table(results: dict) -> str:
+    """Per dataset, network and horizon: the occlusion head's AUC / Brier skill."""
+    horizons = results["horizons_s"]
+    lines = [
+        "Occlusion head per horizon: ROC AUC / Brier skill (1 - Brier / Brier of the "
+        "training folds' hidden rate; known joints only)."
+    ]
+    for name, d in results["datasets"].items():
+        nets = [(m, s) for m, s in d["models"].items() if s["kind"] == "network"]
+        if not nets:
+            continue
+        head = [f"{name}"] + [f"{h:g} s" for h in horizons]
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        base = None
+        for _, s in nets:
+            auc = s.get("occlusion_auc_by_horizon") or [None] * len(horizons)
+            skill = s.get("occlusion_brier_skill_by_horizon") or [None] * len(horizons)
+            cells = [
+                f"{_fmt(a, digits=2)} / {_fmt(b, digits=2)}"
+                for a, b in zip(auc, skill, strict=True)
+            ]
+            lines.append("| " + " | ".join([s["label"]] + cells) + " |")
+            base = base or s.get("occlusion_base_rate_by_horizon")
+        if base:
+            lines.append(
+                "| hidden rate (training folds) | "
+                + " | ".join(_fmt(b, digits=3) for b in base)
+                + " |"
+            )
+    return "\n".join(lines)
+
+
+def blanking_worse(models: dict) -> dict:
+    """The check "blanking the images makes every image variant worse": the effect is the
+    smallest over the networks with image channels of (3 s error with every image channel
+    blanked - normal 3 s error), cm; :func:`verdict` with no paper size (direction only)."""
+    drops = {
+        m: s["blanked"].get("drop_cm_3s")
+        for m, s in models.items()
+        if s.get("kind") == "network" and s.get("blanked")
+    }
+    if not drops:
+        return {}
+    known = [d for d in drops.values() if d is not None]
+    effect = min(known) if known and len(known) == len(drops) else None
+    return {
+        "blanking_drop_cm_3s_by_variant": drops,
+        "blanking_min_drop_cm_3s": effect,
+        "blanking_verdict": verdict(effect),
+    }
+
+
+BLANKING_RULE = (
+    "Blanking check: every image variant's 3 s error with its image channels blanked minus "
+    "its normal 3 s error must be > 0 (the smallest difference is the effect; verdict by the "
+    "rule above, direction only)."
+)
+
+
+def blanking_table(results: dict) -> str:
+    """Per dataset and network: normal and blanked 3 s error, and the drop (cm) with all
+    image channels blanked and with each alone."""
+    from models.variants import IMAGE_CHANNELS
+
+    lines = ["Input blanking: 3 s error (cm) with image channels replaced by blank images; "
+             "drop = blanked - normal (positive = worse without the images)."]  # fmt: skip
+    for name, d in results["datasets"].items():
+        nets = [
+            (m, s) for m, s in d["models"].items() if s["kind"] == "network" and s.get("blanked")
+        ]
+        if not nets:
+            continue
+        head = [name, "normal", "all blanked", "drop"] + [f"drop, {c} only" for c in IMAGE_CHANNELS]
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for _, s in nets:
+            b = s["blanked"]
+            by = b.get("by_channel", {})
+            cells = [
+                _fmt(s.get("err_cm_3s_mean")),
+                _fmt(b.get("err_cm_3s_mean")),
+                _fmt(b.get("drop_cm_3s")),
+            ] + [_fmt(by[c].get("drop_cm_3s")) if c in by else "-" for c in IMAGE_CHANNELS]
+            lines.append("| " + " | ".join([s["label"]] + cells) + " |")
+        check = blanking_worse(d["models"])
+        if check:
+            lines += [
+                "",
+                f"{BLANKING_RULE} Smallest drop {_fmt(check['blanking_min_drop_cm_3s'])} cm: "
+                f"**{check['blanking_verdict']}**.",
+            ]
+    return "\n".join(lines)
+
+
+def probe_table(results: dict) -> str:
+    """Per dataset: the feature probes' gain (1 - SSE / SSE of the training mean), image
+    channel x target."""
+    lines = ["Feature probes: ridge regression from the current frame's cached features, "
+             "gain over the training mean (1 = perfect, 0 = none), held-out folds."]  # fmt: skip
+    any_probe = False
+    for name, d in results["datasets"].items():
+        probes = d.get("feature_probe") or {}
+        targets = sorted({t for by in probes.values() for t in by})
+        if not targets:
+            continue
+        any_probe = True
+        head = [name] + targets
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for c, by in probes.items():
+            cells = [_fmt(by[t].get("gain"), digits=2) if t in by else "-" for t in targets]
+            lines.append("| " + " | ".join([c] + cells) + " |")
+    if not any_probe:
+        lines += ["", "_No probe: no cached features, no camera (synthetic) or < 3 folds._"]
+    return "\n".join(lines)
+
+
 def _model_order(results: dict) -> list[str]:
     order: list[str] = []
     for d in results["datasets"].values():
@@ -184,6 +307,7 @@ def claims(results: dict) -> dict:
             ]
             entry["accuracy_occluded_gain_pp_by_fold"] = gains
             entry["accuracy_occluded_folds_better"] = sum(g is not None and g > 0 for g in gains)
+        entry.update(blanking_worse(m))
         out[name] = entry
     return out
 
@@ -225,6 +349,12 @@ def claims_text(results: dict) -> str:
                 f"{_fmt(c['accuracy_occluded_gain_pp'])} pp; per fold {folds} pp, better in "
                 f"{c['accuracy_occluded_folds_better']} of {len(gains)} folds); paper "
                 f"+{paper:.0f}%: **{verdict(gain, paper)}**"
+            )
+        if "blanking_verdict" in c:
+            lines.append(
+                f"- blanking the images makes every image variant worse (not a paper claim; "
+                f"3 s error blanked - normal > 0 for every variant): smallest difference "
+                f"{_fmt(c['blanking_min_drop_cm_3s'])} cm: **{c['blanking_verdict']}**"
             )
     return "\n".join(lines)
 
@@ -293,6 +423,14 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
     paths["table_error"].write_text(header + error_table(results) + "\n")
     paths["table_accuracy"] = out / "table_accuracy.md"
     paths["table_accuracy"].write_text(header + accuracy_table(results) + "\n")
+    for key, table in (
+        ("table_occlusion", occlusion_table),
+        ("table_blanking", blanking_table),
+        ("table_probe", probe_table),
+        ("table_goals", goals_table),
+    ):
+        paths[key] = out / f"{key}.md"
+        paths[key].write_text(header + table(results) + "\n")
     paths["claims"] = out / "claims.md"
     paths["claims"].write_text(header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n")
     for name in results["datasets"]:

@@ -21,6 +21,7 @@ writes the checkpoint.
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import math
@@ -50,6 +51,7 @@ from models.features import SampleStore, encoder_digest
 from models.losses import hmpo_loss, joint_valid_mask
 from models.metrics import error_distance
 from models.network import HMPONet, ImageEncoder
+from models.pretrain import load_pretrained, load_pretrained_encoder
 from models.resnet import load_torchvision_weights
 from models.variants import IMAGE_CHANNELS, get_variant
 
@@ -65,9 +67,20 @@ def build_encoder(config: Config, channel: str) -> ImageEncoder:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(_channel_seed(config.train.seed, channel))
         enc = ImageEncoder(channel, config.backbone.width, config.backbone.features)
+    if config.backbone.weights and config.backbone.pretrained:
+        raise ValueError("backbone.weights and backbone.pretrained exclude each other")
     if config.backbone.weights:
         load_torchvision_weights(enc.backbone, config.backbone.weights)
+    if config.backbone.pretrained:
+        path = config.backbone.pretrained
+        load_pretrained_encoder(enc, _pretrained_blob(path), path, config.data.crop)
     return enc
+
+
+@functools.lru_cache(maxsize=4)
+def _pretrained_blob(path: str) -> dict:
+    # One read per process: every variant and fold builds the same encoders.
+    return load_pretrained(path)
 
 
 def build_model(config: Config, variant_name: str, n_joints: int, n_classes: int) -> HMPONet:
@@ -229,12 +242,16 @@ def train_run(
             log(msg)
 
     ckpt = load_checkpoint(ckpt_path)
-    if ckpt is not None and _only_data_changed(ckpt["identity"], identity):
-        # The manifests were rebuilt (e.g. a new demo build): keep the old run beside, retrain.
-        stale = out.with_name(f"{out.name}.data-{ckpt['identity']['source']}")
+    changed = _what_changed(ckpt["identity"], identity) if ckpt is not None else None
+    if changed is not None:
+        # The manifests were rebuilt (e.g. a new demo build) or the config changed (a new
+        # release of a shipped config): keep the old run beside, retrain.
+        tag = {"source": "data", "config": "config"}[changed]
+        stale = out.with_name(f"{out.name}.{tag}-{ckpt['identity'][changed]}")
         if rank == 0 and not stale.exists():
             os.replace(out, stale)
-        say(f"train: {out}: its data changed since that run; kept it as {stale.name}, retraining")
+        say(f"train: {out}: its {tag} changed since that run; kept it as {stale.name}, "
+            "retraining")  # fmt: skip
         ckpt = None
     if ckpt is not None and ckpt["identity"] != identity:
         raise ValueError(
@@ -349,9 +366,15 @@ def _summary(history: list[dict], data: _Data, rss: float) -> dict:
     }
 
 
-def _only_data_changed(old: dict, new: dict) -> bool:
-    same = all(old.get(k) == new.get(k) for k in ("config", "variant", "fold"))
-    return same and old.get("source") != new.get("source")
+def _what_changed(old: dict, new: dict) -> str | None:
+    """``"source"`` or ``"config"`` when a run of the same variant and fold differs only in
+    that (its data or its config changed since); None otherwise."""
+    if any(old.get(k) != new.get(k) for k in ("variant", "fold")):
+        return None
+    for key, other in (("source", "config"), ("config", "source")):
+        if old.get(key) != new.get(key) and old.get(other) == new.get(other):
+            return key
+    return None
 
 
 def load_trained(out_dir: str | os.PathLike, config: Config, variant: str) -> HMPONet:

@@ -35,7 +35,7 @@ from closedloop.perception import (
     network_predictor,
     occlusion_probe,
 )
-from closedloop.report import EKF_FAMILY, stronger_ekf
+from closedloop.report import EKF_FAMILY, finite_or_none, stronger_ekf
 from closedloop.report import claims as loop_claims
 from closedloop.report import claims_text as loop_claims_text
 from closedloop.run import Predictors, perception_for
@@ -296,13 +296,14 @@ def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
     out = world["base"] / "plan_eval"
     args = [
         "--manifests", str(world["manifests"]), "--config", "tiny", "--set", "eval.folds=[0]",
-        "--tasks", "2", "--candidates", "2", "--configs", "baseline,hmpo,aware_oracle",
+        "--tasks", "2", "--candidates", "2",
+        "--configs", "baseline,hmpo,aware_oracle,hmpo_fixed_radius",
         "--out", str(out), "--train-root", str(world["base"] / "train"),
         "--cache-dir", str(world["base"] / "cache"),
     ]  # fmt: skip
     assert main(args) == 0
     results = json.loads((out / "results.json").read_text())
-    assert set(results["configs"]) == {"baseline", "hmpo", "aware_oracle"}
+    assert set(results["configs"]) == {"baseline", "hmpo", "aware_oracle", "hmpo_fixed_radius"}
     for s in results["configs"].values():
         for key in (
             "collision_rate", "min_separation_m", "time_to_goal_s", "occluded_share",
@@ -319,6 +320,30 @@ def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
         assert (out / fig).stat().st_size > 5_000
     # The same tasks in every configuration.
     assert len({e["task"] for e in results["episodes"]["hmpo"]}) == 2
+    # The spread of the confidences the planner got: every joint of every cycle.
+    n_joints = world["dataset"].n_joints
+    for name, s in results["configs"].items():
+        sp = s["confidence_spread"]
+        cycles = sum(e["cycles"] for e in results["episodes"][name])
+        assert sp["all"]["n"] == cycles * n_joints == sp["hidden"]["n"] + sp["seen"]["n"]
+        for part in ("all", "hidden", "seen"):
+            if sp[part]["n"]:
+                assert 0.0 <= sp[part]["p10"] <= sp[part]["p50"] <= sp[part]["p90"] <= 1.0
+    oracle = results["configs"]["aware_oracle"]["confidence_spread"]["all"]
+    assert oracle["p10"] == oracle["p90"] == 1.0 and oracle["std"] == 0.0
+    # The ablation against HMPO, paired over the two tasks, from the episodes above.
+    pair = results["ablation_effects"]["pairs"]["hmpo_fixed_radius"]
+    sep = pair["min_separation_m"]
+    diffs = [
+        a["min_separation_m"] - b["min_separation_m"]
+        for a, b in zip(results["episodes"]["hmpo_fixed_radius"], results["episodes"]["hmpo"],
+                        strict=True)
+    ]  # fmt: skip
+    assert sep["n_tasks"] == 2 and sep["mean_diff"] == pytest.approx(np.mean(diffs))
+    assert sep["ci"][0] <= sep["mean_diff"] <= sep["ci"][1]
+    assert set(results["ablation_effects"]["pairs"]) == {"hmpo_fixed_radius"}
+    assert "`hmpo_fixed_radius`" in (out / "claims.md").read_text()
+    assert "hidden by the arm" in (out / "table.md").read_text()
 
 
 def test_make_plan_eval_passes_its_variables():
@@ -469,3 +494,50 @@ def test_loop_ekf_claim_is_checked_against_the_stronger_member(
     ekf_line = next(line for line in text.splitlines() if "tracking + EKF" in line)
     assert f"`{against}` ({configs[against]['label']})" in ekf_line
     assert f"**{expected}**" in ekf_line and ekf_line.count("**") == 2
+
+
+def test_workers_and_the_evaluations_tuning_change_no_result(world):
+    """Forked workers (drawing the tasks, running the episodes), perceptions shared between
+    configurations and the tuned EKF taken from the evaluation's results.json give the very
+    tasks and episodes of a serial run that perceives every cycle and tunes by itself (only
+    wall times differ)."""
+    from closedloop.run import plan_eval
+
+    base = world["base"]
+    names = ["hmpo", "hmpo_fixed_radius", "baseline_planner_ekf_tuned"]
+    kw = dict(
+        config_name="tiny", n_tasks=2, seed=0, configs=names, candidates=2,
+        train_root=base / "train", cache_dir=base / "cache", overrides={"eval.folds": [0]},
+        log=_quiet,
+    )  # fmt: skip
+    serial = plan_eval(world["manifests"], out=base / "pe_serial", share_perception=False, **kw)
+    assert serial["tuned_from"] is None and serial["tuning_s"] > 0
+    # What hmpo eval writes, as far as plan-eval reads it.
+    config = load_config("tiny", {"eval.folds": [0]})
+    preds = Predictors(str(world["manifests"]), config, "cpu", base / "cache", None, _quiet)
+    ev = {
+        "config_values": config.to_dict(),
+        "datasets": {serial["dataset"]: {
+            "source": str(world["manifests"]), "n_samples": len(preds.store),
+            "models": {"ekf_tuned": {"tuned_by_fold": serial["tuned_ekf_by_fold"]}},
+        }},
+    }  # fmt: skip
+    ev_path = base / "eval_results.json"
+    ev_path.write_text(json.dumps(ev))
+    fast = plan_eval(world["manifests"], out=base / "pe_fast", workers=2, tuned_from=ev_path, **kw)
+    assert fast["tuned_from"] == str(ev_path) and fast["tuning_s"] == 0.0
+    assert fast["tuned_ekf_by_fold"] == serial["tuned_ekf_by_fold"]
+    assert finite_or_none(fast["tasks"]) == finite_or_none(serial["tasks"])  # drawn in workers
+    timing = {"replan_ms", "replan_ms_median", "replan_ms_p95", "perceive_ms_median"}
+
+    def same(run: dict, name: str):  # as results.json has them (NaN -> None), wall times out
+        e = [{k: v for k, v in e.items() if k not in timing} for e in run["episodes"][name]]
+        return finite_or_none(e), finite_or_none(run["configs"][name]["confidence_spread"])
+
+    for name in names:
+        assert same(fast, name) == same(serial, name)
+    # Another tuning grid in the evaluation: nothing reused (tuned here instead).
+    other = json.loads(ev_path.read_text())
+    other["config_values"]["tuning"]["blend_steps"] += 1
+    ev_path.write_text(json.dumps(other))
+    assert preds.reuse_tuned(ev_path) == [] and preds.reused == []

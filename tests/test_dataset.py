@@ -90,6 +90,7 @@ def test_sample_contract(ds, table):
         "skeleton": ((h, j, 3), torch.float32),
         "skeleton_visible": ((h, j), torch.bool),
         "history_pad": ((h,), torch.bool),
+        "crop_window": ((3,), torch.float32),
         "future_joints": ((k, j, 3), torch.float32),
         "future_joints_valid": ((k, j), torch.bool),
         "future_pad": ((k,), torch.bool),
@@ -106,6 +107,12 @@ def test_sample_contract(ds, table):
     for key in ("colour", "occlusion_colour"):
         assert 0.0 <= sample[key].min() and sample[key].max() == 1.0
     assert sample["occlusion_depth"].max() == BACKGROUND_DEPTH
+    # The crop window is the colour crop's place in the frame, in frame widths / heights.
+    roi, cam = ds.crop_for(int(sample["index"])).colour, ds.colour_camera
+    u, v, side = sample["crop_window"].tolist()
+    assert u * cam.width == pytest.approx(roi.x0 + roi.width / 2, abs=1e-3)
+    assert v * cam.height == pytest.approx(roi.y0 + roi.height / 2, abs=1e-3)
+    assert side * cam.width == pytest.approx(roi.width, abs=1e-3)
     assert sample["occlusion_colour"].min() < 1.0  # the robot is in this one
     assert set(sample["visibility"].unique().tolist()) <= {-1.0, 0.0, 1.0}
     assert ds.classes == sorted(ds.classes) and "occluded" in ds.classes

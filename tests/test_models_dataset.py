@@ -74,3 +74,16 @@ def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
         assert models[name]["err_cm_3s_mean"] > 0, name
     saved = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert saved["datasets"]["demo"]["models"]["hmpo"]["accuracy"] is not None
+    # The feature probes run on the real dataset (3 sequences: 3 folds), every cached
+    # channel against every target; the new per-network keys are there too.
+    probes = saved["datasets"]["demo"]["feature_probe"]
+    assert set(probes) == {"colour", "depth", "occlusion_colour", "occlusion_depth"}
+    for channel, by_target in probes.items():
+        assert set(by_target) == {"joints_2d", "occlusion"}, channel
+        assert isinstance(by_target["joints_2d"]["gain"], float), channel
+        assert by_target["joints_2d"]["n_samples"] > 0
+    assert saved["datasets"]["demo"]["timing"]["probe_s"] > 0
+    hmpo = saved["datasets"]["demo"]["models"]["hmpo"]
+    assert len(hmpo["occlusion_auc_by_horizon"]) == len(config.data.horizons)
+    assert len(hmpo["blanked"]["drop_cm_by_horizon"]) == len(config.data.horizons)
+    assert "joints_2d" in (tmp_path / "eval" / "table_probe.md").read_text()

@@ -16,6 +16,7 @@ from models.checkpoint import CHECKPOINT, load_checkpoint
 from models.config import load_config
 from models.evaluate import evaluate
 from models.train import train_run
+from models.variants import VARIANTS
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = "synthetic:60"
@@ -70,10 +71,12 @@ def test_resume_gives_identical_weights(tmp_path, trainable):
     assert a["optimizer"]["state"].keys() == b["optimizer"]["state"].keys()
     for k, st in a["optimizer"]["state"].items():
         assert torch.equal(st["exp_avg"], b["optimizer"]["state"][k]["exp_avg"])
-    # A finished run is not trained again; another config cannot reuse its folder.
+    # A finished run is not trained again; another config retrains, keeping the old run.
     assert _run(tmp_path, "straight", config)["resumed"]
-    with pytest.raises(ValueError, match="another run"):
-        _run(tmp_path, "straight", load_config("tiny", {"train.lr": 0.1}))
+    old = load_checkpoint(tmp_path / "straight" / CHECKPOINT)["identity"]
+    assert not _run(tmp_path, "straight", load_config("tiny", {"train.lr": 0.1}))["resumed"]
+    kept = tmp_path / f"straight.config-{old['config']}"
+    assert load_checkpoint(kept / CHECKPOINT)["identity"] == old
 
 
 def test_rebuilt_data_retrains_and_keeps_the_old_run(tmp_path):
@@ -128,3 +131,29 @@ def test_cross_validation_writes_tables_plots_and_results(tmp_path):
     assert "HMPO" in (out / "table_error.md").read_text()
     assert "Accuracy" in (out / "table_accuracy.md").read_text()
     assert "hmpo_vs_ekf_reduction_pct" in results["claims"]["synthetic"]
+    # Occlusion-head scores, input blanking and feature probes (issue 12).
+    data = saved["datasets"]["synthetic"]
+    assert data["feature_probe"] == {}  # the synthetic source has no camera
+    assert data["timing"]["probe_s"] >= 0 and data["timing"]["blanking_s"] > 0
+    for name, m in models.items():
+        if m["kind"] == "baseline":
+            assert "blanked" not in m and "occlusion_auc_by_horizon" not in m
+            continue
+        auc, skill = m["occlusion_auc_by_horizon"], m["occlusion_brier_skill_by_horizon"]
+        base = m["occlusion_base_rate_by_horizon"]
+        assert len(auc) == len(skill) == len(base) == 6, name
+        assert all(a is None or 0.0 <= a <= 1.0 for a in auc), name
+        assert all(b is None or b <= 1.0 for b in skill), name
+        assert all(0.0 < r < 1.0 for r in base), name  # both classes in the training folds
+        blanked = m["blanked"]
+        assert blanked["channels"] == list(VARIANTS[name].image_channels)
+        assert len(blanked["err_cm_by_horizon"]) == len(blanked["drop_cm_by_horizon"]) == 6
+        assert blanked["drop_cm_by_horizon"][-1] == pytest.approx(
+            blanked["err_cm_3s_mean"] - m["err_cm_3s_mean"]
+        )
+        assert set(blanked["by_channel"]) == set(VARIANTS[name].image_channels)
+        assert blanked["err_cm_3s_mean"] != m["err_cm_3s_mean"], name  # the input changed
+    assert "blanking_verdict" in results["claims"]["synthetic"]
+    for table in ("table_occlusion.md", "table_blanking.md", "table_probe.md"):
+        assert "HMPO" in (out / table).read_text() or table == "table_probe.md", table
+    assert "Blanking check" in (out / "table_blanking.md").read_text()

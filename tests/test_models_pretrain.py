@@ -1,0 +1,124 @@
+"""Pretraining of the image encoders (``hmpo pretrain``) on real, tiny augmented demo data:
+the weights file, loading it into the predictor's encoders, named mismatches, and the
+disjointness of the pretraining split from every evaluated source."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+import torch
+
+from hmpo.demo.build import build_demo_dataset
+from models.config import load_config
+from models.features import SampleStore
+from models.pretrain import LeakError, check_disjoint, load_pretrained, pretrain, sequence_digests
+from models.train import build_encoder
+from pipeline.runner import run_job
+from pipeline.spec import JobSpec
+
+
+def _manifests(base, seed: int) -> str:
+    root = build_demo_dataset(
+        base / f"demo{seed}", n_sequences=2, seconds=4.0, fps=5.0, scale=0.25, seed=seed,
+        workers=1, progress=False,
+    )  # fmt: skip
+    out = base / f"manifests{seed}"
+    assert run_job(JobSpec("demo", str(root), str(out)), executor="serial").ok
+    return str(out)
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory):
+    base = tmp_path_factory.mktemp("pretrain")
+    return {"eval": _manifests(base, 0), "pretrain": _manifests(base, 1), "base": base}
+
+
+@pytest.fixture(scope="module")
+def weights(sources):
+    config = load_config("tiny", {})
+    path = sources["base"] / "encoders.pt"
+    blob = pretrain(
+        sources["pretrain"], config, path, [sources["eval"]], epochs=3,
+        channels=("colour", "occlusion_depth"), log=lambda *_: None,
+    )  # fmt: skip
+    return path, blob
+
+
+def _quiet(*_args) -> None:
+    pass
+
+
+def test_the_weights_file_loads_safely_into_frozen_encoders(weights):
+    path, blob = weights
+    stored = torch.load(path, weights_only=True)
+    assert stored["format"] == "hmpo-pretrained-encoders" and set(stored["encoders"]) == {
+        "colour",
+        "occlusion_depth",
+    }
+    config = load_config("tiny", {"backbone.pretrained": str(path), "backbone.trainable": "auto"})
+    assert not config.backbone.is_trainable()
+    encoder = build_encoder(config, "colour")
+    for k, v in encoder.backbone.state_dict().items():
+        assert torch.equal(v, stored["encoders"]["colour"][k].float()), k
+    # The seeded random initialisation it started from is something else.
+    plain = build_encoder(load_config("tiny", {}), "colour")
+    first = next(iter(plain.backbone.state_dict()))
+    assert not torch.equal(plain.backbone.state_dict()[first], encoder.backbone.state_dict()[first])
+
+
+def test_the_proxy_losses_fall_during_pretraining(weights):
+    _, blob = weights
+    history = blob["pretraining"]["loss_by_epoch"]["colour"]
+    assert len(history) == 3
+    first, last = sum(history[0].values()), sum(history[-1].values())
+    assert last < first
+
+
+def test_mismatches_are_named(weights):
+    path, _ = weights
+    wide = load_config("tiny", {"backbone.pretrained": str(path), "backbone.width": 8})
+    with pytest.raises(ValueError, match="width 4 != 8"):
+        build_encoder(wide, "colour")
+    missing = load_config("tiny", {"backbone.pretrained": str(path)})
+    with pytest.raises(ValueError, match="no encoder for channel 'depth'"):
+        build_encoder(missing, "depth")
+    with pytest.raises(ValueError, match="exclude each other"):
+        build_encoder(
+            load_config("tiny", {"backbone.pretrained": str(path), "backbone.weights": "x.pt"}),
+            "colour",
+        )
+
+
+def test_the_pretraining_split_never_overlaps_an_evaluated_source(sources, weights, tmp_path):
+    path, blob = weights
+    digests = blob["pretraining"]["sequence_digests"]
+    assert digests == sequence_digests(sources["pretrain"])
+    check_disjoint(digests, sources["eval"])  # other seed: other sequences
+    # Pretraining on the evaluated sequences is refused before anything is trained ...
+    with pytest.raises(LeakError, match="would leak"):
+        pretrain(sources["eval"], load_config("tiny", {}), tmp_path / "x.pt", [sources["eval"]])
+    assert not (tmp_path / "x.pt").exists()
+    # ... and so is evaluating on the pretraining sequences, under any folder name.
+    copy = tmp_path / "renamed"
+    shutil.copytree(sources["pretrain"], copy)
+    config = load_config("tiny", {"backbone.pretrained": str(path)})
+    encoders = {"colour": build_encoder(config, "colour")}
+    with pytest.raises(LeakError, match="renamed"):
+        SampleStore.load_or_build(str(copy), config, encoders, tmp_path / "cache", "cpu", _quiet)
+    store = SampleStore.load_or_build(
+        sources["eval"], config, encoders, tmp_path / "cache", "cpu", _quiet
+    )
+    assert len(store) > 0 and load_pretrained(path)["version"] == 1
+
+
+def test_thumbnails_are_area_averages_in_the_dataset_units():
+    from models.pretrain import THUMBNAIL, thumbnails
+
+    colour = torch.zeros(2, 3, 16, 16, dtype=torch.uint8)
+    colour[1, :, :8] = 255  # the top half white
+    small = thumbnails("colour", colour).view(2, 3, THUMBNAIL, THUMBNAIL)
+    assert torch.all(small[0] == 0) and torch.allclose(small[1, :, : THUMBNAIL // 2], torch.ones(1))
+    assert torch.all(small[1, :, THUMBNAIL // 2 :] == 0)
+    depth = torch.full((1, 1, 16, 16), 30.0).half()  # beyond the 10 m background: clipped
+    assert torch.allclose(thumbnails("depth", depth), torch.full((1, 64), 10.0 / 3.0))
