@@ -73,6 +73,14 @@ class DatasetReader(abc.ABC):
     def load_depth(self, relative_path: str) -> np.ndarray:
         """(H, W) float32 depth in metres; 0 where there is no reading."""
 
+    def dataset_warnings(self) -> list[dict]:
+        """Problems of the dataset as a whole that the reader tolerated (none by default).
+
+        Each is a dict with ``file``, ``reason``, ``count`` and a one-line ``message``
+        (plus reader-specific details); the job report lists them.
+        """
+        return []
+
     def path(self, relative_path: str) -> Path:
         return resolve_inside(self.root, relative_path)
 

@@ -79,6 +79,7 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
         "params": params,
         "error": None,
         "sequences": [],
+        "warnings": [],
     }
     try:
         reader = get_reader(name, root, **params)
@@ -97,6 +98,11 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
             if motion:
                 read.append(seq)
         report["sequences"].append(entry)
+    if names:
+        try:
+            report["warnings"] = reader.dataset_warnings()
+        except Exception:  # a strict reader's error is already on every sequence
+            pass
     report["totals"] = _totals(report["sequences"])
     if motion:
         stats = motion_statistics(read)
@@ -117,6 +123,8 @@ def format_inspection(report: dict) -> str:
     ]
     if report["error"]:
         lines.append(f"ERROR: {report['error']}")
+    for warning in report.get("warnings", []):
+        lines.append(f"WARNING: {warning['message']}")
     width = max([len("sequence"), len("TOTAL")] + [len(e["name"]) for e in report["sequences"]])
     header = (
         f"{'sequence':<{width}}  {'frames':>7}  {'dur_s':>8}  {'segs':>5}  {'dups':>5}  "

@@ -28,10 +28,17 @@ def _stage(stage: str) -> str:
 def manifest_files(
     folder: str | os.PathLike, stage: str = "final", sequences: Iterable[str] | None = None
 ) -> list[tuple[str, Path, str]]:
-    """(sequence, path, sha256) of each product file of ``stage``, in info.json order."""
+    """(sequence, path, sha256) of each product file of ``stage``, in info.json order.
+
+    A product with no sequences is a ManifestError naming the folder.
+    """
     folder = Path(folder)
     stage = _stage(stage)
     info = load_info(folder)
+    if not info["sequences"]:
+        raise ManifestError(
+            str(folder), "the product holds no sequences (info.json lists none; see report.json)"
+        )
     wanted = None if sequences is None else set(sequences)
     out = []
     for entry in info["sequences"]:

@@ -3,6 +3,7 @@
 ::
 
     <out>/info.json                     dataset-level metadata (written last)
+    <out>/.info.previous.json           the previous info.json while a run is under way
     <out>/report.json                   the last run's report (timings; not deterministic)
     <out>/<stage>/<unit>.parquet        one manifest per sequence per stage
     <out>/<stage>/<unit>.json           its sidecar: input hash, code version, params, sha256
@@ -23,6 +24,7 @@ from manifests.schema import STAGE_ALIASES
 FAILURES_FILE = "_failures.json"
 REPORT_FILE = "report.json"
 LOCK_FILE = ".lock"
+PREVIOUS_INFO_FILE = ".info.previous.json"
 
 
 def unit_name(sequence: str) -> str:

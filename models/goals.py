@@ -47,7 +47,7 @@ def _probe_goals(d: dict) -> list[Goal]:
         out.append(
             Goal(
                 f"feature probe {channel} -> {target}: gain >= {PROBE_GAIN}",
-                "-" if gain is None else f"{gain:.2f}",
+                "-" if gain is None else f"{gain:.3f}",
                 None if gain is None else gain >= PROBE_GAIN,
             )
         )

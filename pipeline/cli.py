@@ -6,7 +6,8 @@ Examples::
     hmpo augment --dataset watchnpatch --root /data/wnp --out data/manifests/wnp --executor ray
 
 Exit status: 0 when every unit succeeded, 1 when some failed (the report lists them; the
-product holds the others), 2 for bad arguments or an unusable dataset.
+product holds the others), 2 for bad arguments, an unusable dataset, or a run in which every
+unit failed (the previous ``info.json`` is kept when its files are unchanged).
 """
 
 from __future__ import annotations
@@ -89,6 +90,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hmpo augment: {error}", file=sys.stderr)
         return 2
     print(format_report(job.report))
+    if job.all_failed:
+        kept = "kept the previous info.json" if job.kept_info else "wrote no info.json"
+        print(
+            f"hmpo augment: every unit failed; {kept} (see {spec.out}/report.json)",
+            file=sys.stderr,
+        )
+        return 2
     status = 0 if job.ok else 1
     if args.contact_sheet and job.info is not None:
         from pipeline.contact_sheet import write_contact_sheet

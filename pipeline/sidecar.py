@@ -81,3 +81,9 @@ def remove_unit(out: str | os.PathLike, stage: str, sequence: str) -> None:
     """Delete a unit's outputs, sidecar first, so no moment shows a stale complete pair."""
     sidecar_path(out, stage, sequence).unlink(missing_ok=True)
     manifest_path(out, stage, sequence).unlink(missing_ok=True)
+
+
+def remove_incomplete(out: str | os.PathLike, stage: str, sequence: str) -> None:
+    """Delete a unit's outputs unless they are a complete pair (a previous good output stays)."""
+    if complete(out, stage, sequence) is None:
+        remove_unit(out, stage, sequence)

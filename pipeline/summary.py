@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 
 import pyarrow as pa
 
@@ -144,8 +145,12 @@ def build_report(
     seconds: dict[str, float],
     executor: str,
     workers: int,
+    warnings: Iterable[dict] = (),
 ) -> dict:
-    """What the run did: per stage done/skipped/failed and time, counts, every failure."""
+    """What the run did: per stage done/skipped/failed and time, counts, every failure.
+
+    ``warnings``: the reader's dataset-level warnings (:meth:`DatasetReader.dataset_warnings`).
+    """
     stages = {}
     for stage, rs in results.items():
         c = Counter(r.status for r in rs)
@@ -184,6 +189,7 @@ def build_report(
         "counts": c,
         "failures": failures,
         "quarantine": quarantine,
+        "warnings": list(warnings),
     }
 
 
@@ -209,6 +215,8 @@ def format_report(report: dict) -> str:
     if c["labels_original"]:
         lines.append("labels (original):  " + _counter_text(c["labels_original"]))
     lines.append("quarantined frames: " + (_counter_text(c["quarantined"]) or "none"))
+    for w in report.get("warnings", []):
+        lines.append(f"warning: {w['message']}")
     if report["failures"]:
         lines.append(f"FAILED units ({len(report['failures'])}):")
         for f in report["failures"]:

@@ -1,9 +1,11 @@
 """One unit of work, as every executor runs it: check the sidecar, run the stage, commit.
 
 :func:`execute` never raises for a bad unit: a reader error, a planner failure or any
-other exception becomes a ``failed`` :class:`UnitResult` with a reason code and detail,
-and the unit's stale outputs are removed, so a failure never leaves a file that looks
-complete. Only the runner decides what a failure means for the job.
+other exception becomes a ``failed`` :class:`UnitResult` with a reason code and detail.
+A half-written output (a Parquet its sidecar does not vouch for) is removed, but a
+complete pair from an earlier run is kept: a failure never deletes good work, and the
+kept pair is not part of the product (``info.json`` lists only units that passed).
+Only the runner decides what a failure means for the job.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from manifests.parquet import write_manifest
 from manifests.schema import SCHEMA_VERSION, ManifestError
 from pipeline.context import context_for
 from pipeline.registry import get_stage
-from pipeline.sidecar import complete, remove_unit, write_sidecar
+from pipeline.sidecar import complete, remove_incomplete, write_sidecar
 from pipeline.spec import JobSpec
 from pipeline.stages import UnitFailure
 from pipeline.versions import sha256_json, unit_key
@@ -85,9 +87,9 @@ def execute(task: Task) -> UnitResult:
     except Exception as error:  # every failure is recorded on the unit, never raised
         reason, detail = _describe(error)
         try:
-            remove_unit(spec.out, name, sequence)
+            remove_incomplete(spec.out, name, sequence)
         except OSError as cleanup:
-            detail += f" (and removing its stale outputs failed: {cleanup})"
+            detail += f" (and removing its half-written outputs failed: {cleanup})"
         return UnitResult(
             name, sequence, FAILED, time.perf_counter() - start, reason=reason, detail=detail
         )

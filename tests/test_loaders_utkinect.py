@@ -168,10 +168,15 @@ def test_zero_joint_is_missing(tmp_path):
 
 def test_label_for_unknown_sequence_names_the_file_and_line(tmp_path):
     _quirky_root(tmp_path, QUIRKY_LABELS + "s09_e02\nwalk: 1 2\n")
-    with pytest.raises(DatasetFormatError, match="unknown sequence 's09_e02'") as info:
-        UTKinectReader(tmp_path).read_sequence("s01_e01")
+    with pytest.raises(
+        DatasetFormatError, match="unknown sequence 's09_e02'.*strict_labels"
+    ) as info:
+        UTKinectReader(tmp_path, strict_labels=True).read_sequence("s01_e01")
     assert (info.value.path, info.value.line) == ("actionLabel.txt", 8)
-    assert UTKinectReader(tmp_path, strict_labels=False).read_sequence("s01_e01").n_frames == 7
+    reader = UTKinectReader(tmp_path)  # default: ignored, one warning
+    assert reader.read_sequence("s01_e01").n_frames == 7
+    [warning] = reader.dataset_warnings()
+    assert (warning["count"], warning["sequences"], warning["lines"]) == (1, ["s09_e02"], [8])
 
 
 @pytest.mark.parametrize(

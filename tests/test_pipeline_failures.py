@@ -51,6 +51,7 @@ def test_a_reader_error_fails_only_that_sequence(raw, tmp_path, capsys):
         "serial",
     ]
     assert main(args) == 0
+    kept = {p: p.read_bytes() for p in leftovers(out, names[1])}
     (root / names[1] / "body.mat").write_bytes(b"MATLAB 5.0 MAT-file, but not really")
     assert main(args) == 1
     report = capsys.readouterr().out
@@ -58,8 +59,10 @@ def test_a_reader_error_fails_only_that_sequence(raw, tmp_path, capsys):
     failures = json.loads((out / "index" / "_failures.json").read_text())
     assert list(failures) == [names[1]] and failures[names[1]]["reason"] == "reader_error"
     assert "body.mat" in failures[names[1]]["detail"]
-    # Its stale outputs of the earlier run are gone in every stage; the others are the product.
-    assert leftovers(out, names[1]) == []
+    # Its good outputs of the earlier run stay, byte for byte, in every stage, but are not
+    # part of the product any more; the others are.
+    assert len(kept) == 2 * len(STAGES)
+    assert {p: p.read_bytes() for p in leftovers(out, names[1])} == kept
     info = load_info(out)
     assert [s["name"] for s in info["sequences"]] == [names[0], names[2]]
     assert info["counts"]["failed_units"]["index"] == 1

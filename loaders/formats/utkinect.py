@@ -62,8 +62,9 @@ class UTKinectReader(DatasetReader):
     - ``depth_scale_to_m`` (default 1e-4 [?]): metres per raw depth XML integer
       (public readers divide by 10 to get millimetres).
     - ``x_right`` (default True [?]): whether Kinect +x is image right.
-    - ``strict_labels`` (default True): a label block for a sequence without a
-      joints file is a DatasetFormatError; False ignores such blocks.
+    - ``strict_labels`` (default False): a label block for a sequence without a
+      joints file (a partial copy) is ignored and reported by :meth:`dataset_warnings`;
+      True makes it a DatasetFormatError naming the file and line.
 
     Joints lines with the wrong number of values or a non-number are quarantined
     (``too_few_values``, ``too_many_values``, ``non_numeric``), as are lines whose
@@ -89,7 +90,7 @@ class UTKinectReader(DatasetReader):
         seconds_per_count: float = 1.0 / 60.0,
         depth_scale_to_m: float = 1e-4,
         x_right: bool = True,
-        strict_labels: bool = True,
+        strict_labels: bool = False,
     ) -> None:
         super().__init__(root)
         self.seconds_per_count = float(seconds_per_count)
@@ -101,6 +102,7 @@ class UTKinectReader(DatasetReader):
         self._depth_to_colour = KINECT_V1_DEPTH_TO_COLOUR
         self._colour, self._depth = read_cameras(self.root, UTKINECT_COLOUR, UTKINECT_DEPTH)
         self._blocks: dict[str, LabelBlock] | None = None
+        self._unknown: list[LabelBlock] = []
 
     def sequence_names(self) -> list[str]:
         names = list_names(self.root / "joints")
@@ -123,11 +125,31 @@ class UTKinectReader(DatasetReader):
                 b = unknown[0]
                 raise DatasetFormatError(
                     LABEL_FILE,
-                    f"labels for unknown sequence {b.name!r} (no {joints_file(b.name)})",
+                    f"labels for unknown sequence {b.name!r} (no {joints_file(b.name)}); "
+                    "reader parameter strict_labels=false ignores such blocks",
                     b.line,
                 )
-            self._blocks = blocks
+            self._blocks, self._unknown = blocks, unknown
         return self._blocks
+
+    def dataset_warnings(self) -> list[dict]:
+        """Label blocks for sequences that are not on disk (ignored), as one warning."""
+        self.label_blocks()
+        if not self._unknown:
+            return []
+        names = [b.name for b in self._unknown]
+        return [
+            {
+                "file": LABEL_FILE,
+                "reason": "labels_for_unknown_sequences",
+                "count": len(names),
+                "sequences": names,
+                "lines": [b.line for b in self._unknown],
+                "message": f"{LABEL_FILE}: ignored {len(names)} label block(s) for sequences "
+                f"not on disk (no joints file): {', '.join(names)} "
+                "(strict_labels=true makes this an error)",
+            }
+        ]
 
     def read_sequence(self, name: str) -> Sequence:
         rel = joints_file(name)

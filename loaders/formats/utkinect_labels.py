@@ -40,12 +40,13 @@ class LabelBlock:
 def parse_action_labels(text: str, shown: str) -> dict[str, LabelBlock]:
     """Blocks of an ``actionLabel.txt`` by sequence name.
 
-    Whitespace is free (two spaces after the colon, trailing spaces, blank lines);
-    a ``NaN`` start or end drops the segment and is counted in ``nan_segments``.
+    Whitespace is free (two spaces after the colon, trailing spaces, blank lines), a
+    leading UTF-8 byte-order mark is skipped, and a ``NaN`` start or end drops the
+    segment and is counted in ``nan_segments``.
     """
     blocks: dict[str, LabelBlock] = {}
     block: LabelBlock | None = None
-    for number, raw in enumerate(text.splitlines(), 1):
+    for number, raw in enumerate(text.removeprefix("\ufeff").splitlines(), 1):
         line = raw.strip()
         if not line:
             continue
