@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import inspect
 from collections.abc import Callable
 from pathlib import Path
 
@@ -107,6 +108,15 @@ def get_reader(name: str, root: str | Path, **params) -> DatasetReader:
         factory = _REGISTRY[name]
     except KeyError:
         raise KeyError(f"unknown dataset {name!r}; known: {sorted(_REGISTRY)}") from None
+    accepted = inspect.signature(factory).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in accepted.values()):
+        known = sorted(k for k in accepted if k != "root")
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ValueError(
+                f"the {name} reader has no parameter {', '.join(unknown)}; "
+                f"its parameters: {', '.join(known) or 'none'}"
+            )
     return factory(root, **params)
 
 
