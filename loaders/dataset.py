@@ -189,13 +189,14 @@ class OcclusionDataset(Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         row = int(self.rows[i])
         window, pad = self.window(row)
+        crops = self.crop_for(row)
         sample: dict[str, torch.Tensor] = {}
         if self.image_channels:
-            sample.update(image_tensors(self.window_images(row)))
+            sample.update(image_tensors(self.window_images(row, crops)))
         if "skeleton" in self.channels:
             sample.update(self._skeleton(window))
         sample["history_pad"] = torch.from_numpy(pad.copy())
-        sample["crop_window"] = torch.from_numpy(self.crop_window(self.crop_for(row)))
+        sample["crop_window"] = torch.from_numpy(self.crop_window(crops))
         sample.update(self._targets(row))
         return sample
 
@@ -290,13 +291,14 @@ class OcclusionDataset(Dataset):
         }
 
     # -------------------------------------------------------------------------- images
-    def window_images(self, row: int) -> dict[str, np.ndarray]:
+    def window_images(self, row: int, crops: CropPair | None = None) -> dict[str, np.ndarray]:
         """The requested image channels of ``row``'s window as numpy: colour images
-        (H, S, S, 3) uint8, depth images (H, S, S) float32 metres."""
+        (H, S, S, 3) uint8, depth images (H, S, S) float32 metres; ``crops``: the sample's
+        windows when the caller already has them (:meth:`crop_for`)."""
         window, _ = self.window(row)
         if self.prerendered is not None:
             return self.prerendered.window(row, window, self.image_channels)
-        crops = self.crop_for(row)
+        crops = crops if crops is not None else self.crop_for(row)
         frames: dict[int, dict[str, np.ndarray]] = {}
         for r in dict.fromkeys(window.tolist()):
             frames[r] = self.render(r, crops)

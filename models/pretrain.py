@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import hashlib
+import io
 import os
 import sys
 import time
@@ -40,8 +42,9 @@ from torch import nn
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
+from hmpo.atomic import atomic_write_bytes
 from models.config import Config, DataConfig, load_config, parse_overrides
-from models.data import collate, dataset_name, make_dataset
+from models.data import collate, dataset_name, make_dataset, source_digest
 from models.network import ImageEncoder
 from models.probe import probe_targets
 from models.variants import IMAGE_CHANNELS
@@ -62,13 +65,19 @@ class LeakError(ValueError):
 def sequence_digests(source: str | os.PathLike) -> list[str]:
     """Content digest of every sequence of a manifest folder: the sha256 of its skeletons
     (original rows), so a copy under another name or folder is still the same sequence."""
-    ds = make_dataset(str(source), "all", 0, (), DataConfig(history=1))
+    return list(_sequence_digests(str(source), source_digest(str(source))))
+
+
+@functools.lru_cache(maxsize=8)
+def _sequence_digests(source: str, _product: str) -> tuple[str, ...]:
+    # Keyed on the product's digest too: a rebuilt product is read again.
+    ds = make_dataset(source, "all", 0, (), DataConfig(history=1))
     index = ds.index
     out = []
     for a, b in zip(index.sequence_start, index.sequence_stop, strict=True):
         skeleton = np.ascontiguousarray(index.skeleton[a:b], dtype=np.float32)
         out.append(hashlib.sha256(skeleton.tobytes()).hexdigest()[:24])
-    return out
+    return tuple(out)
 
 
 def check_disjoint(pretraining: Sequence[str], source: str | os.PathLike) -> None:
@@ -94,8 +103,16 @@ def resolve_weights(path: str | os.PathLike) -> Path:
 
 
 def load_pretrained(path: str | os.PathLike) -> dict:
-    """The weights file written by :func:`pretrain` (read with ``weights_only=True``)."""
+    """The weights file written by :func:`pretrain` (read with ``weights_only=True``; read
+    once per process and file version: every variant and fold builds the same encoders)."""
     path = resolve_weights(path)
+    stamp = path.stat().st_mtime_ns if path.is_file() else None
+    return _load_pretrained(str(path), stamp)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_pretrained(name: str, _stamp: int | None) -> dict:
+    path = Path(name)
     if not path.is_file():
         raise FileNotFoundError(
             f"pretrained encoders not found: {path} (make pretrain writes them)"
@@ -345,10 +362,9 @@ def pretrain(
         },
     }
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    torch.save(blob, tmp)
-    os.replace(tmp, out)
+    buffer = io.BytesIO()
+    torch.save(blob, buffer)
+    atomic_write_bytes(out, buffer.getvalue())
     log(f"pretrain: wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in "
         f"{blob['pretraining']['total_s']:.0f} s")  # fmt: skip
     return blob

@@ -21,7 +21,6 @@ writes the checkpoint.
 from __future__ import annotations
 
 import argparse
-import functools
 import hashlib
 import json
 import math
@@ -73,14 +72,8 @@ def build_encoder(config: Config, channel: str) -> ImageEncoder:
         load_torchvision_weights(enc.backbone, config.backbone.weights)
     if config.backbone.pretrained:
         path = config.backbone.pretrained
-        load_pretrained_encoder(enc, _pretrained_blob(path), path, config.data.crop)
+        load_pretrained_encoder(enc, load_pretrained(path), path, config.data.crop)
     return enc
-
-
-@functools.lru_cache(maxsize=4)
-def _pretrained_blob(path: str) -> dict:
-    # One read per process: every variant and fold builds the same encoders.
-    return load_pretrained(path)
 
 
 def build_model(config: Config, variant_name: str, n_joints: int, n_classes: int) -> HMPONet:
