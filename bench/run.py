@@ -28,6 +28,7 @@ GROUPS: dict[str, list[str]] = {
     "dataloader": ["bench.bench_dataloader"],
     "train": ["bench.bench_train"],
     "demo_motion": ["bench.bench_demo_motion"],
+    "faults": ["bench.bench_faults"],
 }
 
 OUT_DIR = Path("runs/bench")
@@ -55,6 +56,10 @@ def format_table(group: str, figures: dict) -> str:
     lines = [f"== bench: {group} ==", f"{'figure':<{width}}  value", "-" * (width + 14)]
     for key, value in rows:
         text = f"{value:,.3f}" if isinstance(value, float) else json.dumps(value)
+        if (
+            isinstance(value, (list, dict)) and len(text) > 200
+        ):  # a per-item list (bench_faults' kinds): the JSON file holds it
+            text = f"({len(value)} entries, in the JSON file)"
         lines.append(f"{key:<{width}}  {text}")
     return "\n".join(lines)
 

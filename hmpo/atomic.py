@@ -4,16 +4,27 @@ A reader, or a job resumed after SIGKILL, sees either the old file or the whole 
 one, never a partial write. Temporary names are ``.<name>.<random>.tmp`` so a sweep
 can recognise what a killed writer left behind. Every module that writes outputs
 (dataset writers, the robot cache, manifests) goes through here.
+
+A failed write raises the same OSError about the target file (a full disk names no file,
+a read-only folder only the temporary); :func:`unwritable` words those that no other file
+in the folder escapes (``no space left on <path>``, ``cannot write <path>: <why>``).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
 from pathlib import Path
 
 TMP_SUFFIX = ".tmp"
+# Errors no other file in the same folder can escape: the disk or quota is full, or the folder
+# cannot be written at all. A job stops on them instead of failing unit after unit.
+NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT})
+NOT_WRITABLE = frozenset(
+    {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EISDIR, errno.EEXIST}
+)
 
 
 def _umask() -> int:
@@ -30,8 +41,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = Tru
     The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    except OSError as error:
+        _raise_naming(error, path)
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
@@ -40,10 +54,32 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = Tru
                 os.fsync(handle.fileno())
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            _raise_naming(error, path)
         raise
     return path
+
+
+def _raise_naming(error: OSError, path: Path) -> None:
+    """Raise the same error about ``path`` itself: a full disk reports no file at all, a
+    read-only folder the temporary's name, and neither tells the user which output failed."""
+    if error.errno is None:
+        raise error
+    # OSError(errno, ...) builds the matching subclass (PermissionError, ...).
+    raise OSError(error.errno, error.strerror, str(path)) from error
+
+
+def unwritable(error: OSError) -> str | None:
+    """A one-line message when ``error`` means the output place cannot be written at all
+    (``no space left on <path>``, ``cannot write <path>: <why>``); None for other errors."""
+    where = error.filename if error.filename is not None else "the output folder"
+    if error.errno in NO_SPACE:
+        return f"no space left on {where}"
+    if error.errno in NOT_WRITABLE:
+        return f"cannot write {where}: {(error.strerror or str(error)).lower()}"
+    return None
 
 
 def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = True) -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import inspect
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -23,21 +24,57 @@ def resolve_inside(root: Path, relative: str) -> Path:
     return path
 
 
+# No depth sensor of these datasets sees a person this far away (Kinect v1/v2: ~4.5-8 m).
+MAX_DISTANCE_M = 10.0
+
+
+def positive(name: str, value: object) -> float:
+    """``value`` as a finite float > 0; a ValueError naming reader parameter ``name`` otherwise."""
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(value, bool) or not math.isfinite(number) or number <= 0:
+        raise ValueError(f"reader parameter {name} must be a number > 0, got {value!r}")
+    return number
+
+
+def boolean(name: str, value: object) -> bool:
+    """``value`` if it is a bool; a ValueError naming reader parameter ``name`` otherwise."""
+    if not isinstance(value, bool):
+        raise ValueError(f"reader parameter {name} must be true or false, got {value!r}")
+    return value
+
+
 class DatasetReader(abc.ABC):
     """Reads one on-disk dataset format into :class:`~loaders.sequence.Sequence` objects.
 
     One subclass per format, chosen by name through :func:`get_reader`. Readers
-    index skeletons and labels eagerly and images lazily.
+    index skeletons and labels eagerly and images lazily. Parameters every reader takes:
+
+    - ``max_distance_m`` (default 10): a joint farther from the sensor, or an infinite
+      coordinate, quarantines its frame (``impossible_coordinates``).
+    - ``verify_images`` (default False): decode every image fully at index time, beyond
+      the cheap header checks (:mod:`loaders.formats.image_checks`).
     """
 
     name: str
     joint_set: JointSet
     fps: float
+    # The kind of check each stream's files get (keys of image_checks.CHECKS).
+    colour_format: str
+    depth_format: str
+    # What a root of this format holds, for the "no sequences found" message.
+    layout: str = ""
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(
+        self, root: str | Path, max_distance_m: float = MAX_DISTANCE_M, verify_images: bool = False
+    ) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetFormatError(self.root, "dataset root is not a directory")
+        self.max_distance_m = positive("max_distance_m", max_distance_m)
+        self.verify_images = boolean("verify_images", verify_images)
 
     # Each reader's __init__ sets these: its dataset's defaults, or the cameras a dataset
     # folder declares in hmpo_cameras.json (the demo's reduced resolution).

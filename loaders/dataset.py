@@ -13,9 +13,9 @@ Sample ``dataset[i]`` (dict of tensors; H history frames, S crop size, J joints,
 - ``skeleton`` (H, J, 3) float32 metres, colour optical frame, with joints the robot hides
   (``joint_state == occluded``) and missing (NaN) joints set to 0 as in the paper, and
   ``skeleton_visible`` (H, J) bool marking the joints kept (when "skeleton" is a channel).
-- ``crop_window`` (3,) float32: where the sample's colour crop lies in the full frame, its
-  centre (u / width, v / height) and side / width; a crop hides where in the frame the person
-  stands, which a full-frame image shows.
+- ``crop_window`` (H, 3) float32: where each history frame's colour crop lies in the full
+  frame, its centre (u / width, v / height) and side / width; a crop hides where in the frame
+  the person stands, which a full-frame image shows.
 - ``history_pad`` (H,) bool: the frame at ``t + delta`` lies before the sequence start; the
   first frame is repeated (LeRobot's ``delta_timestamps`` with padding).
 - ``future_joints`` (K, J, 3) float32: ground-truth joints of the frame nearest ``t + h``
@@ -33,9 +33,13 @@ History frames sit at ``t + delta`` for ``delta`` in ``delta_timestamps`` = ``-(
 the nearest of the same sequence (so a gap inside a sequence repeats its neighbour, unflagged).
 History frames come from rows of the same version (original or augmented) as the sample.
 
-Crop: one square window per sample around the *current* frame's projected skeleton
-(:mod:`loaders.crop`), applied to every history frame, rendered directly through
-:class:`renderers.Roi`; the depth window covers the same 3D region through the depth camera.
+Crop: a square window around the projected skeleton (:mod:`loaders.crop`), rendered directly
+through :class:`renderers.Roi`; the depth window covers the same 3D region through the depth
+camera. ``crop_anchor="sample"`` (default) takes the *current* frame's window for every history
+frame, so the person's motion inside the window shows in the images; ``"frame"`` crops each
+history frame around its own skeleton, so a frame's crop is the same in every sample that
+holds it (what lets frozen features be computed once per frame, :mod:`models.features`), and
+the motion is in ``crop_window`` and the skeleton instead.
 ``crop_jitter`` > 0 moves and scales it, seeded by ``(seed, row, epoch)`` (:meth:`set_epoch`);
 without jitter a sample does not depend on the epoch, the worker or the order of access.
 
@@ -61,6 +65,7 @@ from hmpo.camera import PinholeCamera
 from hmpo.skeletons import JointSet, get_joint_set
 from loaders.crop import DEFAULT_MARGIN, DEFAULT_MIN_SIDE, CropPair, crop_pair, jittered
 from loaders.crop import person_boxes as _person_boxes
+from loaders.data_root import find_data_root
 from loaders.dataset_index import IGNORE_INDEX, ManifestIndex
 from manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_OFFSETS_S, VISIBLE
 from renderers.robot_adapter import DETAILS
@@ -68,6 +73,7 @@ from renderers.robot_adapter import DETAILS
 CHANNELS = ("colour", "depth", "occlusion_colour", "occlusion_depth", "skeleton")
 IMAGE_CHANNELS = CHANNELS[:4]
 SPLITS = ("train", "val", "all")
+CROP_ANCHORS = ("sample", "frame")
 BACKGROUND_DEPTH = 10.0
 
 __all__ = ["BACKGROUND_DEPTH", "CHANNELS", "IGNORE_INDEX", "OcclusionDataset"]
@@ -91,8 +97,8 @@ class OcclusionDataset(Dataset):
 
     ``split``: ``"train"`` (every fold but ``fold``), ``"val"`` (fold ``fold``) or ``"all"``;
     original and augmented rows are both samples (``augmented=True/False`` keeps one kind).
-    ``data_root``: the raw dataset folder (default: the ``root`` recorded in the manifest's
-    ``report.json``, relative to the working directory or a parent of the manifest folder).
+    ``data_root``: the raw dataset folder (default: ``HMPO_DATA_ROOT``, else the absolute
+    ``root`` recorded in ``info.json``; never the working directory; :mod:`loaders.data_root`).
     ``detail``: the renderer's meshes. ``cache_frames``: decoded raw frames kept per process
     (consecutive samples share history frames). See the module docstring for the sample.
     """
@@ -117,6 +123,7 @@ class OcclusionDataset(Dataset):
         prerendered_dir: str | os.PathLike | None = None,
         cache_frames: int = 16,
         verify: bool = True,
+        crop_anchor: str = "sample",
     ) -> None:
         unknown = [c for c in channels if c not in CHANNELS]
         if unknown:
@@ -125,6 +132,8 @@ class OcclusionDataset(Dataset):
             raise ValueError(f"split must be one of {SPLITS}, not {split!r}")
         if history < 1 or crop < 1 or (history_dt is not None and history_dt <= 0):
             raise ValueError("history, history_dt and crop must be positive")
+        if crop_anchor not in CROP_ANCHORS:
+            raise ValueError(f"crop_anchor must be one of {CROP_ANCHORS}, not {crop_anchor!r}")
         if detail not in DETAILS:
             raise ValueError(f"detail must be one of {DETAILS}, not {detail!r}")
         self.manifest_dir = Path(manifest_dir)
@@ -136,6 +145,7 @@ class OcclusionDataset(Dataset):
         self.crop = int(crop)
         self.crop_margin, self.crop_min_side = float(crop_margin), float(crop_min_side)
         self.crop_jitter = float(crop_jitter)
+        self.crop_anchor = crop_anchor
         self.seed, self.epoch = int(seed), 0
         self.detail = detail
         self.cache_frames = int(cache_frames)
@@ -179,7 +189,7 @@ class OcclusionDataset(Dataset):
                 )
             self.prerendered = PrerenderedImages(prerendered_dir, self)
         elif self.image_channels:
-            self.data_root = _find_data_root(data_root, self.manifest_dir)
+            self.data_root = find_data_root(data_root, self.manifest_dir, info)
         self._state: _ProcessState | None = None
 
     # ------------------------------------------------------------------------ dataset API
@@ -189,7 +199,7 @@ class OcclusionDataset(Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         row = int(self.rows[i])
         window, pad = self.window(row)
-        crops = self.crop_for(row)
+        crops = self.window_crops(row)
         sample: dict[str, torch.Tensor] = {}
         if self.image_channels:
             sample.update(image_tensors(self.window_images(row, crops)))
@@ -235,6 +245,14 @@ class OcclusionDataset(Dataset):
             rng = np.random.default_rng([self.seed, int(row), self.epoch])
         return self.crop_for_frame(int(self.index.row_frame[row]), rng)
 
+    def window_crops(self, row: int) -> list[CropPair]:
+        """(H,) the windows of ``row``'s history frames: the sample's own for every frame
+        (``crop_anchor="sample"``), or each frame's own (``"frame"``)."""
+        if self.crop_anchor == "sample":
+            return [self.crop_for(row)] * self.history
+        window, _ = self.window(row)
+        return [self.crop_for(int(r)) for r in window]
+
     def crop_for_frame(self, frame: int, rng: np.random.Generator | None = None) -> CropPair:
         """The windows around the person of dataset frame ``frame`` (jittered with ``rng``)."""
         box = jittered(self.boxes[frame], rng, self.crop_jitter)
@@ -242,12 +260,13 @@ class OcclusionDataset(Dataset):
             box, self.crop, self.colour_camera, self.depth_camera, self.depth_to_colour
         )
 
-    def crop_window(self, crops: CropPair) -> np.ndarray:
-        """(3,) float32: the colour crop's centre (u / width, v / height) and side / width."""
-        roi, cam = crops.colour, self.colour_camera
+    def crop_window(self, crops: SequenceType[CropPair]) -> np.ndarray:
+        """(H, 3) float32: each colour crop's centre (u / width, v / height) and side / width."""
+        cam = self.colour_camera
         return np.array(
-            [(roi.x0 + roi.width / 2) / cam.width, (roi.y0 + roi.height / 2) / cam.height,
-             roi.width / cam.width],
+            [[(c.colour.x0 + c.colour.width / 2) / cam.width,
+              (c.colour.y0 + c.colour.height / 2) / cam.height,
+              c.colour.width / cam.width] for c in crops],
             dtype=np.float32,
         )  # fmt: skip
 
@@ -291,17 +310,20 @@ class OcclusionDataset(Dataset):
         }
 
     # -------------------------------------------------------------------------- images
-    def window_images(self, row: int, crops: CropPair | None = None) -> dict[str, np.ndarray]:
+    def window_images(
+        self, row: int, crops: SequenceType[CropPair] | None = None
+    ) -> dict[str, np.ndarray]:
         """The requested image channels of ``row``'s window as numpy: colour images
-        (H, S, S, 3) uint8, depth images (H, S, S) float32 metres; ``crops``: the sample's
-        windows when the caller already has them (:meth:`crop_for`)."""
+        (H, S, S, 3) uint8, depth images (H, S, S) float32 metres; ``crops``: the window's
+        (H,) crops when the caller already has them (:meth:`window_crops`)."""
         window, _ = self.window(row)
         if self.prerendered is not None:
             return self.prerendered.window(row, window, self.image_channels)
-        crops = crops if crops is not None else self.crop_for(row)
+        crops = crops if crops is not None else self.window_crops(row)
         frames: dict[int, dict[str, np.ndarray]] = {}
-        for r in dict.fromkeys(window.tolist()):
-            frames[r] = self.render(r, crops)
+        for r, crop in zip(window.tolist(), crops, strict=True):
+            if r not in frames:  # a padded window repeats its first row, in the same crop
+                frames[r] = self.render(r, crop)
         return {c: np.stack([frames[r][c] for r in window.tolist()]) for c in self.image_channels}
 
     def render(self, row: int, crops: CropPair) -> dict[str, np.ndarray]:
@@ -487,31 +509,3 @@ def image_tensors(images: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         else:
             out[name] = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)[:, None])
     return out
-
-
-def _find_data_root(data_root: str | os.PathLike | None, manifest_dir: Path) -> Path:
-    if data_root is not None:
-        root = Path(data_root)
-        if not root.is_dir():
-            raise ValueError(f"data_root {root} is not a directory")
-        return root.resolve()
-    import json
-
-    from manifests.layout import REPORT_FILE
-
-    try:
-        recorded = json.loads((manifest_dir / REPORT_FILE).read_text())["root"]
-    except (OSError, ValueError, KeyError):
-        recorded = None
-    if recorded:
-        path = Path(recorded)
-        candidates = [path] if path.is_absolute() else [Path.cwd() / path]
-        if not path.is_absolute():
-            candidates += [parent / path for parent in manifest_dir.resolve().parents]
-        for candidate in candidates:
-            if candidate.is_dir():
-                return candidate.resolve()
-    raise ValueError(
-        f"{manifest_dir}: cannot find the raw dataset (report.json root {recorded!r}); "
-        "pass data_root="
-    )

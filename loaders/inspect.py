@@ -1,9 +1,11 @@
 """``hmpo inspect``: index a dataset and report what its files hold and what was wrong with them.
 
-Works on a skeleton-and-labels-only copy: absent images are counted, not fatal.
+Works on a skeleton-and-labels-only copy: absent images are counted, not fatal; present
+ones get the index stage's header checks (``--verify-images``: full decode).
 ``--motion`` adds how much its people move (:func:`loaders.motion.motion_statistics`).
-A reader error on one sequence is reported in its row; the exit code is 1 when
-any sequence (or the dataset itself) could not be read.
+A reader error on one sequence is reported in its row; the exit code is 1 when any
+sequence could not be read, and 2 when the dataset itself could not be (a bad reader
+parameter, no such folder, or no sequence found: e.g. the wrong ``--dataset``).
 """
 
 from __future__ import annotations
@@ -87,6 +89,12 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
     except Exception as e:  # report, do not crash: the caller gets a non-zero exit code
         report["error"] = f"{type(e).__name__}: {e}"
         names = []
+    else:
+        if not names:
+            report["error"] = (
+                f"no sequences found: {root} does not look like a {name} copy "
+                f"(expected {reader.layout or 'its layout'}; is --dataset right?)"
+            )
     read = []
     for seq_name in names:
         try:
@@ -197,13 +205,19 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="reader parameter, e.g. fps=6 or x_right=false (JSON values)",
     )
+    parser.add_argument(
+        "--verify-images",
+        action="store_true",
+        help="decode every image fully (default: cheap header checks)",
+    )
     args = parser.parse_args(argv)
-    report = inspect_dataset(args.dataset, args.root, motion=args.motion, **dict(args.param))
+    params = dict(args.param) | ({"verify_images": True} if args.verify_images else {})
+    report = inspect_dataset(args.dataset, args.root, motion=args.motion, **params)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
         print(format_inspection(report))
-    return 1 if report["error"] or report["totals"]["failed"] else 0
+    return 2 if report["error"] else 1 if report["totals"]["failed"] else 0
 
 
 if __name__ == "__main__":

@@ -5,14 +5,19 @@ seed give the same bytes. It is the index of the product: ``sequences`` lists ev
 sequence of the final (folds) manifests with its file and sha256; files not listed there
 (stale or failed units) are not part of the product.
 
-Fields: ``schema_version``, ``hmpo_version``, ``dataset``, ``reader`` (name, params), ``fps``,
+Fields: ``schema_version``, ``info_version``, ``hmpo_version``, ``dataset``, ``root`` (the raw
+dataset folder, absolute), ``reader`` (name, params), ``fps``,
 ``joint_set`` (name, joints, hand_joints, bones, occluded_threshold), ``robot``
 (description_hash, joint_names, camera_stream), ``camera`` (colour, depth, depth_to_colour),
 ``seed``, ``future_offsets_s``, ``joint_states``, ``occluded_label``, ``action_kinds``,
-``stages`` (per stage: params and code_version), ``folds`` (n_folds, assignment,
-frames_per_fold), ``counts`` (sequences, frames, rows, labels, occluded_share, quarantined
-by reason, failed units per stage), ``columns`` (final column -> Arrow type) and
-``sequences``.
+``stages`` (per stage: params and code_version), ``folds`` (n_folds, method, assignment,
+frames_per_fold; see :mod:`pipeline.folds`), ``counts`` (sequences, frames, rows, labels,
+occluded_share, quarantined by reason, failed units per stage), ``columns`` (final column ->
+Arrow type) and ``sequences``.
+
+``info_version`` counts changes of this file's contents (the Parquet files have their own
+``schema_version``): 1 (absent) had no ``root`` (only ``report.json`` had it, as typed) and
+folds recomputed on every run; 2 records ``root`` absolute and freezes folds.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from hmpo.atomic import atomic_write_json
 from manifests.schema import READABLE_VERSIONS, SCHEMA_VERSION, ManifestError
 
 INFO_FILE = "info.json"
+INFO_VERSION = 2
 REQUIRED = (
     "schema_version",
     "dataset",
@@ -60,10 +66,27 @@ def check_info(info: dict, where: str) -> dict:
         )
     if version not in READABLE_VERSIONS:
         raise ManifestError(where, f"unknown schema version {version}")
+    contents = info_version(info)
+    if isinstance(contents, int) and contents > INFO_VERSION:
+        raise ManifestError(
+            where,
+            f"info version {contents} is newer than this hmpo reads (up to {INFO_VERSION}); "
+            "upgrade hmpo",
+        )
+    if not isinstance(contents, int) or contents < 1:
+        raise ManifestError(where, f"unknown info version {contents!r}")
     missing = [k for k in REQUIRED if k not in info]
     if missing:
         raise ManifestError(where, f"missing fields {missing}")
+    root = info.get("root")
+    if contents >= 2 and not (isinstance(root, str) and os.path.isabs(root)):
+        raise ManifestError(where, f"root {root!r} is not an absolute path")
     return info
+
+
+def info_version(info: dict) -> int:
+    """The contents version of an info.json (1 for files written before it was recorded)."""
+    return info.get("info_version", 1)
 
 
 def load_info(folder: str | os.PathLike) -> dict:

@@ -67,15 +67,24 @@ def table_bytes(table: pa.Table) -> bytes:
     return buffer.getvalue()
 
 
+def manifest_bytes(table: pa.Table, stage: str, n_joints: int, where: str = "") -> bytes:
+    """Validate ``table`` and return its Parquet bytes, ready for :func:`write_manifest_bytes`."""
+    validate_table(table, stage, n_joints, where=where)
+    # Canonical field names inside lists too (a table read back says "element", not "item").
+    return table_bytes(table.cast(stage_schema(stage, n_joints)))
+
+
+def write_manifest_bytes(path: str | os.PathLike, data: bytes) -> tuple[str, int]:
+    """Atomically write encoded manifest bytes; returns (sha256 hex, size in bytes)."""
+    atomic_write_bytes(path, data)
+    return hashlib.sha256(data).hexdigest(), len(data)
+
+
 def write_manifest(
     table: pa.Table, path: str | os.PathLike, stage: str, n_joints: int
 ) -> tuple[str, int]:
     """Validate and atomically write ``table``; returns (sha256 hex, size in bytes)."""
-    validate_table(table, stage, n_joints, where=str(path))
-    # Canonical field names inside lists too (a table read back says "element", not "item").
-    data = table_bytes(table.cast(stage_schema(stage, n_joints)))
-    atomic_write_bytes(path, data)
-    return hashlib.sha256(data).hexdigest(), len(data)
+    return write_manifest_bytes(path, manifest_bytes(table, stage, n_joints, where=str(path)))
 
 
 def read_manifest_file(

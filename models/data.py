@@ -52,6 +52,7 @@ def make_dataset(
         horizons=data.horizons,
         crop=data.crop,
         seed=data.seed,
+        crop_anchor=data.crop_anchor,
     )
 
 
@@ -69,14 +70,20 @@ def dataset_name(source: str) -> str:
 
 
 def source_digest(source: str) -> str:
-    """Identity of a source's content, for caches: the manifest's info.json bytes."""
+    """Identity of a source's content, for caches: the manifest's info.json, less where the
+    raw dataset lies (``root``): the same product in another clone is the same data."""
     if is_synthetic(source):
         blob = str(source).encode()
     else:
         path = Path(source)
         try:
-            blob = (path / "info.json").read_bytes()
-        except OSError:
+            info = json.loads((path / "info.json").read_bytes())
+        except (OSError, ValueError):
+            info = None
+        if isinstance(info, dict):
+            info.pop("root", None)
+            blob = json.dumps(info, sort_keys=True).encode()
+        else:
             blob = str(path.resolve()).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 

@@ -35,6 +35,7 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from hmpo.atomic import atomic_write_text
 from models.batches import (
     CachedBatches,
     dataset_batches,
@@ -43,7 +44,13 @@ from models.batches import (
     pose_priors,
     to_device,
 )
-from models.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, set_rng_state
+from models.checkpoint import (
+    CHECKPOINT,
+    find_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+    set_rng_state,
+)
 from models.config import Config, load_config, parse_overrides
 from models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
 from models.features import SampleStore, encoder_digest
@@ -234,7 +241,16 @@ def train_run(
         if not quiet:
             log(msg)
 
-    ckpt = load_checkpoint(ckpt_path)
+    found = find_checkpoint(ckpt_path)
+    ckpt = found.payload
+    if found.problems:
+        # A bad file is skipped for the epoch before it (models.checkpoint), said once.
+        using = (
+            f"resuming from {found.file.name} (epoch {ckpt['epoch']})"
+            if ckpt is not None
+            else "no good checkpoint, starting fresh"
+        )
+        say(f"train: warning: {out}: {'; '.join(found.problems)}; {using}")
     changed = _what_changed(ckpt["identity"], identity) if ckpt is not None else None
     if changed is not None:
         # The manifests were rebuilt (e.g. a new demo build) or the config changed (a new
@@ -261,7 +277,11 @@ def train_run(
     if not model.backbone_trainable and model.encoders:
         fit_feature_norm(model, data.norm_batches, dev, None if data.cached else 512)
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.AdamW(params, lr=config.train.lr, weight_decay=config.train.weight_decay)
+    # foreach: one fused update over all tensors (the per-tensor loop costs more than the
+    # small demo network's own arithmetic on a CPU).
+    opt = torch.optim.AdamW(
+        params, lr=config.train.lr, weight_decay=config.train.weight_decay, foreach=True
+    )
     if config.train.schedule == "cosine":
         sched = torch.optim.lr_scheduler.LambdaLR(
             opt, lambda e: 0.5 * (1.0 + math.cos(math.pi * min(e, epochs) / max(epochs, 1)))
@@ -340,7 +360,7 @@ def train_run(
                     "config": config.to_dict(),
                 },
             )
-            (out / "history.json").write_text(json.dumps(history, indent=1))
+            atomic_write_text(out / "history.json", json.dumps(history, indent=1))
         if world > 1:
             dist.barrier()
     summary = _summary(history, data, peak_rss_mb())

@@ -6,17 +6,21 @@ Examples::
     hmpo augment --dataset watchnpatch --root /data/wnp --out data/manifests/wnp --executor ray
 
 Exit status: 0 when every unit succeeded, 1 when some failed (the report lists them; the
-product holds the others), 2 for bad arguments, an unusable dataset, or a run in which every
-unit failed (the previous ``info.json`` is kept when its files are unchanged).
+product holds the others), 2 for bad arguments, an unusable dataset, an output folder that
+cannot be written (``no space left on <path>``, ``cannot write <path>``) or a run in which
+every unit failed (the previous ``info.json`` is kept when its files are unchanged); 130 after
+SIGINT (Ctrl-C) and 143 after SIGTERM: the workers are stopped, committed units are kept and
+a rerun resumes.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from dataclasses import replace
 
-from hmpo.cli import key_value
+from hmpo.cli import Interrupted, key_value, stop_on_signals
 from loaders import DatasetFormatError, reader_names
 from pipeline.executors import EXECUTORS
 from pipeline.motion import MotionParams
@@ -38,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--force", action="store_true", help="redo every unit")
+    p.add_argument("--reassign-folds", action="store_true",
+                   help="deal every sequence's fold again (default: the product's folds are kept)")  # fmt: skip
     p.add_argument("--occluded-share", type=float, default=MotionParams.occluded_share,
                    help="target share of augmented frames with the arm hiding part of the person")  # fmt: skip
     p.add_argument("--action-table", default=None, help="JSON table of hand/whole-body actions")
@@ -45,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render occlusion in a camera at most this wide (default: full size)")  # fmt: skip
     p.add_argument("--reader-param", action="append", type=key_value, default=[],
                    metavar="KEY=VALUE", help="reader parameter (JSON value), repeatable")  # fmt: skip
+    p.add_argument("--verify-images", action="store_true",
+                   help="decode every image fully at the index stage (default: header checks)")  # fmt: skip
     p.add_argument("--sequences", nargs="+", default=None, help="only these sequences")
     p.add_argument("--until", choices=STAGE_ORDER, default="folds", help="last stage to run")
     p.add_argument("--contact-sheet", default=None, metavar="PNG",
@@ -54,9 +62,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _reader_params(args: argparse.Namespace) -> dict:
+    # --verify-images is the reader parameter verify_images=true, spelt as a flag.
+    params = dict(args.reader_param)
+    if args.verify_images:
+        params["verify_images"] = True
+    return params
+
+
 def spec_from_args(args: argparse.Namespace) -> JobSpec:
     root = args.root or f"data/{args.dataset}"
     out = args.out or f"data/manifests/{args.dataset}"
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out}: is a file, not a folder")
     if not 0.0 <= args.occluded_share <= 1.0:
         raise ValueError("--occluded-share must be in [0, 1]")
     return JobSpec(
@@ -64,16 +82,29 @@ def spec_from_args(args: argparse.Namespace) -> JobSpec:
         root=root,
         out=out,
         seed=args.seed,
-        reader_params=dict(args.reader_param),
+        reader_params=_reader_params(args),
         motion=replace(MotionParams(), occluded_share=float(args.occluded_share)),
         occlusion=replace(OcclusionParams(), max_width=args.occlusion_width),
         action_table=args.action_table,
         force=args.force,
+        reassign_folds=args.reassign_folds,
     )
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hmpo augment``; returns the exit status."""
+    try:
+        with stop_on_signals():
+            return _augment(argv)
+    except Interrupted as stop:
+        print(
+            f"hmpo augment: {stop}; workers ended, finished units kept (rerun to resume)",
+            file=sys.stderr,
+        )
+        return stop.exit_code
+
+
+def _augment(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         spec = spec_from_args(args)

@@ -7,17 +7,26 @@
 - ``ray``: the same function as Ray tasks (``pip install 'hmpo[ray]'``), on a cluster at
   ``address`` or a local instance started with ``workers`` CPUs. On a cluster every node
   needs this code installed and the dataset root and output folder at the same paths
-  (shared storage): units read their inputs and commit their outputs themselves.
+  (shared storage): units read their inputs there; their outputs come back with the
+  results and the runner writes them.
 
 Results come back in completion order; the runner sorts them, so nothing downstream
 depends on which unit finished first. A worker process that dies (killed, out of memory)
 fails only the units it was running, each retried once in a fresh pool.
+
+Pool workers never outlive the job: each watches its parent and exits when the parent is
+gone (SIGKILL, the OOM killer), ignores Ctrl-C (sent to the whole process group: the
+parent decides) and is terminated by :meth:`LocalExecutor.terminate` when the runner
+stops early (SIGTERM, SIGINT, an unwritable output folder).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -33,6 +42,11 @@ THREAD_VARIABLES = (
     "NUMBA_NUM_THREADS",
 )
 EXECUTORS = ("local", "serial", "ray")
+# How often a pool worker checks that its parent is alive, and its exit status when not.
+PARENT_POLL_S = 0.2
+PARENT_GONE_EXIT = 70
+# How long a terminated worker gets before it is killed.
+TERMINATE_GRACE_S = 5.0
 
 
 def single_thread_env() -> dict[str, str]:
@@ -53,6 +67,38 @@ def _environment(values: dict[str, str]):
                 os.environ[k] = v
 
 
+@contextmanager
+def _sigint_blocked():
+    """Block SIGINT in this thread while it spawns workers: the mask is inherited, so a
+    Ctrl-C during a worker's start-up (seconds of imports, before its initializer ignores
+    SIGINT) is not a KeyboardInterrupt traceback from it; it reaches this process after."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _worker_started(parent: int) -> None:
+    """Pool worker initializer: leave Ctrl-C to the parent and exit when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    watch = threading.Thread(target=_exit_without_parent, args=(parent,), daemon=True)
+    watch.start()
+
+
+def _exit_without_parent(parent: int) -> None:
+    # An orphan is re-parented (to init or a subreaper), so its parent id changes. Polling
+    # works everywhere, unlike prctl(PR_SET_PDEATHSIG), which follows the spawning thread.
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(PARENT_GONE_EXIT)  # nothing to clean up: workers write nothing
+
+
 class SerialExecutor:
     """Runs every task in this process, in order."""
 
@@ -63,6 +109,9 @@ class SerialExecutor:
             yield execute(task)
 
     def close(self) -> None:
+        pass
+
+    def terminate(self) -> None:
         pass
 
 
@@ -76,10 +125,14 @@ class LocalExecutor:
             raise ValueError("workers must be >= 1")
         self.workers = int(workers)
         self._pool: ProcessPoolExecutor | None = None
+        self._alone: ProcessPoolExecutor | None = None
 
     @staticmethod
     def _new_pool(workers: int) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        return ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_started, initargs=(os.getpid(),),
+        )  # fmt: skip
 
     def run(self, tasks: Sequence[Task]) -> Iterator[UnitResult]:
         if self._pool is None:
@@ -87,30 +140,53 @@ class LocalExecutor:
         suspects, self._pool = yield from _run_pool(self._pool, tasks)
         # A dead worker breaks the whole pool: rerun each unit it took down on its own, so
         # only the unit that kills its process again is failed.
-        alone = None
         for task in suspects:
-            if alone is None:
-                alone = self._new_pool(1)
-            lost, alone = yield from _run_pool(alone, [task])
+            if self._alone is None:
+                self._alone = self._new_pool(1)
+            lost, self._alone = yield from _run_pool(self._alone, [task])
             if lost:
                 yield UnitResult(
                     task.stage, task.sequence, FAILED, 0.0, reason="worker_died",
                     detail="the worker process died while running this unit, also when alone",
                 )  # fmt: skip
-        if alone is not None:
-            alone.shutdown(wait=True)
+        if self._alone is not None:
+            self._alone.shutdown(wait=True)
+            self._alone = None
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
+    def terminate(self) -> None:
+        """Stop every worker now; the units they were running are lost (never committed)."""
+        for pool in (self._pool, self._alone):
+            if pool is not None:
+                _terminate_pool(pool)
+        self._pool = self._alone = None
+
+
+def _terminate_pool(pool: ProcessPoolExecutor) -> None:
+    # shutdown() alone waits for the running units (minutes for a robot unit), and Python
+    # 3.11 has no public handle on the workers (terminate_workers() comes in 3.14).
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + TERMINATE_GRACE_S
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
+    pool.shutdown(wait=True, cancel_futures=True)
+
 
 def _run_pool(pool: ProcessPoolExecutor, tasks: Sequence[Task]):
     """Yield the results of ``tasks`` on ``pool``; return (tasks lost to a broken pool, the
     pool to use next: ``pool`` itself, or None once it broke)."""
     # Spawned children start while tasks are submitted and read these variables then.
-    with _environment(single_thread_env()):
+    with _environment(single_thread_env()), _sigint_blocked():
         futures = {pool.submit(execute, task): task for task in tasks}
     lost = []
     while futures:
@@ -153,10 +229,11 @@ class RayExecutor:
                 )  # fmt: skip
             self._started = True
         self._remote = ray.remote(num_cpus=1, max_retries=1)(execute)
+        self._refs: dict = {}
 
     def run(self, tasks: Sequence[Task]) -> Iterator[UnitResult]:
         ray = self.ray
-        refs = {self._remote.remote(task): task for task in tasks}
+        self._refs = refs = {self._remote.remote(task): task for task in tasks}
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1)
             for ref in done:
@@ -173,6 +250,17 @@ class RayExecutor:
         if self._started:
             self.ray.shutdown()
             self._started = False
+
+    def terminate(self) -> None:
+        # On somebody else's cluster our tasks would run on: cancel them (their results
+        # would never be committed anyway), then end the instance if it is ours.
+        for ref in list(self._refs):
+            try:
+                self.ray.cancel(ref, force=True)
+            except Exception:  # already finished, or the cluster is gone: nothing to stop
+                pass
+        self._refs = {}
+        self.close()
 
 
 def make_executor(

@@ -2,8 +2,9 @@
 
 Parquet files are hashed as they are. JSON files (sidecars, ``_failures.json``,
 ``info.json``) are hashed as written, or with ``ignore_code=True`` after dropping the
-source-code hashes they record (``code_version`` and the unit ``key`` derived from it), so
-that two builds can be compared while someone edits an unrelated line of the planner.
+source-code hashes they record (``code_version``, and the unit ``key`` and the sidecar's own
+hash derived from it), so that two builds can be compared while someone edits an unrelated
+line of the planner.
 ``report.json`` (timings) and the lock file are never part of the product.
 """
 
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from manifests.layout import LOCK_FILE, REPORT_FILE
 
-CODE_FIELDS = ("code_version", "key")
+CODE_FIELDS = ("code_version", "key", "sidecar_sha256")
 
 
 def _strip(value):

@@ -8,6 +8,13 @@ lists). ``info.json`` (the product's index) is set aside when a run starts and w
 last, from sorted results, so it exists only for a finished product and its bytes do not
 depend on scheduling. A run in which every unit failed writes none: it puts the previous
 ``info.json`` back when every file that one lists is unchanged.
+
+Only this process writes into the folder: workers return their outputs and
+:func:`pipeline.worker.commit` writes them here. A run stopped early (SIGTERM, Ctrl-C, a
+full disk or a read-only folder) terminates its workers at once and puts the previous
+``info.json`` back on the same condition; an unwritable folder is one
+:class:`OutputUnwritable` line (``no space left on <path>``, ``cannot write <path>``), and a
+``_failures.json`` that cannot be written is a warning, not a crash.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from hmpo.atomic import atomic_write_json, remove_stale_temporaries
+from hmpo.atomic import atomic_write_json, remove_stale_temporaries, unwritable
 from manifests.info import INFO_FILE, write_info
 from manifests.layout import (
     FAILURES_FILE,
@@ -34,16 +41,33 @@ from manifests.layout import (
 )
 from pipeline.context import context_for
 from pipeline.executors import make_executor
-from pipeline.folds import assign_folds
+from pipeline.product import carry_over, folds_for_run
 from pipeline.registry import STAGE_ORDER
 from pipeline.sidecar import file_sha256
 from pipeline.spec import JobSpec
 from pipeline.summary import build_info, build_report
-from pipeline.worker import FAILED, Task, UnitResult
+from pipeline.worker import FAILED, Task, UnitResult, commit
 
 
 class JobLocked(RuntimeError):
     """Another job is writing the same output folder."""
+
+
+class OutputUnwritable(RuntimeError):
+    """The output folder cannot be written (disk full, read-only, forbidden); one line."""
+
+
+@contextmanager
+def _output_errors() -> Iterator[None]:
+    """Turn an error that stops every write into the folder into :class:`OutputUnwritable`
+    (the chained OSError says the same thing in 20 lines)."""
+    try:
+        yield
+    except OSError as error:
+        message = unwritable(error)
+        if message is None:
+            raise
+        raise OutputUnwritable(message) from error
 
 
 @dataclass
@@ -102,8 +126,13 @@ def run_job(
     """Run the stages up to ``until`` over ``sequences`` (default: all the reader lists)."""
     if until not in STAGE_ORDER:
         raise ValueError(f"unknown stage {until!r}; known: {STAGE_ORDER}")
+    if spec.reassign_folds and sequences is not None:
+        # The sequences left out keep their files, hence their old folds: a mixed split.
+        raise ValueError("--reassign-folds deals every sequence's fold: run it without --sequences")
     stages = STAGE_ORDER[: STAGE_ORDER.index(until) + 1]
     out = Path(spec.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: the output folder is an existing file, not a folder")
     job = JobResult(spec)
     start = time.perf_counter()
     # An unusable dataset fails here, before anything is written.
@@ -113,7 +142,7 @@ def run_job(
         raise ValueError(f"{spec.root}: the {spec.dataset} reader lists no sequences")
     # Problems of the whole dataset the reader tolerates (a strict reader raises here).
     job.warnings = ctx.reader.dataset_warnings()
-    with job_lock(out):
+    with _output_errors(), job_lock(out), _info_kept_on_abort(out):
         # info.json says "this product is complete": it is set aside until the folds stage
         # is done (a set-aside one of a killed run stays there).
         if (out / INFO_FILE).exists():
@@ -128,17 +157,24 @@ def run_job(
                 extras = _extras(name, spec, job, passed)
                 tasks = [Task(spec, name, s, extras.get(s)) for s in passed]
                 tic = time.perf_counter()
-                results = _run_stage(pool, name, tasks, progress)
+                results = _run_stage(pool, out, name, tasks, progress)
                 job.seconds[name] = time.perf_counter() - tic
                 job.results[name] = results
-                _record_failures(out, name, results)
+                _record_failures(out, name, results, job.warnings)
                 passed = [r.sequence for r in results if r.status != FAILED]
-        finally:
-            pool.close()
+        except BaseException:
+            # SIGTERM, Ctrl-C or an unwritable folder: stop the workers now (closing the pool
+            # would let them finish their queued units first).
+            pool.terminate()
+            raise
+        pool.close()
         if not passed:
             # Nothing was built: an empty index must not replace the product.
             job.kept_info = _restore_info(out)
         elif "folds" in job.results:
+            # A run over some sequences keeps the product's others (pipeline.product).
+            carried = carry_over(ctx, job.results)
+            job.results, job.warnings = carried.results, [*job.warnings, *carried.warnings]
             job.info = build_info(ctx, job.results)
             write_info(out, job.info)
             (out / PREVIOUS_INFO_FILE).unlink(missing_ok=True)
@@ -154,14 +190,16 @@ def _extras(stage: str, spec: JobSpec, job: JobResult, passed: list[str]) -> dic
     if stage != "folds":
         return {}
     frames = {r.sequence: r.rows for r in job.results["index"] if r.sequence in set(passed)}
-    return assign_folds(frames, spec.seed, spec.dataset)
+    return folds_for_run(spec, frames)
 
 
-def _run_stage(pool, stage: str, tasks: list[Task], progress: bool) -> list[UnitResult]:
+def _run_stage(pool, out: Path, stage: str, tasks: list[Task], progress: bool) -> list[UnitResult]:
     results = []
     counts = {"done": 0, "skipped": 0, "failed": 0}
     with tqdm(total=len(tasks), desc=f"{stage:>9}", unit="seq", disable=not progress) as bar:
         for result in pool.run(tasks):
+            # Written here, by the lock holder, never by a worker.
+            result = commit(out, result)
             results.append(result)
             counts[result.status] += 1
             bar.set_postfix(counts, refresh=False)
@@ -186,15 +224,38 @@ def _restore_info(out: Path) -> bool:
     return unchanged
 
 
-def _record_failures(out: Path, stage: str, results: list[UnitResult]) -> None:
+@contextmanager
+def _info_kept_on_abort(out: Path) -> Iterator[None]:
+    """A run stopped by any error or signal leaves the product as it was when it changed
+    none of the files the set-aside info.json lists (a killed run leaves it set aside)."""
+    try:
+        yield
+    except BaseException:
+        try:
+            _restore_info(out)
+        except OSError:
+            pass  # the folder cannot be written: the error being raised says so
+        raise
+
+
+def _record_failures(out: Path, stage: str, results: list[UnitResult], warnings: list) -> None:
     # A failed unit keeps its outputs of earlier runs in this and later stages: they are
-    # complete (or the worker removed them), and info.json leaves them out of the product.
+    # complete (or commit removed them), and info.json leaves them out of the product.
     failed = [r for r in results if r.status == FAILED]
-    folder = stage_dir(out, stage)
-    path = folder / FAILURES_FILE
-    if failed:
-        atomic_write_json(
-            path, {r.sequence: {"reason": r.reason, "detail": r.detail} for r in failed}
-        )
-    elif path.exists():
-        os.unlink(path)
+    path = stage_dir(out, stage) / FAILURES_FILE
+    try:
+        if failed:
+            atomic_write_json(
+                path, {r.sequence: {"reason": r.reason, "detail": r.detail} for r in failed}
+            )
+        else:
+            path.unlink(missing_ok=True)
+    except (OSError, ValueError) as error:
+        # The failures are also in report.json and on the terminal: this file must not
+        # stop the run (a full disk stops it at the next output it cannot write).
+        why = (unwritable(error) if isinstance(error, OSError) else None) or error
+        name = f"{stage}/{FAILURES_FILE}"
+        warnings.append({
+            "file": name, "reason": "failures_file_not_written", "count": 1,
+            "message": f"{name} not written ({why}); the failures are in report.json",
+        })  # fmt: skip

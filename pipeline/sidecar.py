@@ -5,6 +5,10 @@ Parquet's sha256. So a unit is complete exactly when its sidecar's key matches *
 Parquet on disk hashes to the sidecar's ``output_sha256``; any state a kill can leave
 (new Parquet with old or no sidecar, a stale pair) fails that test and is redone.
 Sidecars hold no timings, so they are as deterministic as the manifests.
+
+A sidecar also holds the sha256 of its own content (``sidecar_sha256``): its ``summary``
+feeds ``info.json`` and the report when the unit is skipped, so an edited sidecar is not
+trusted and its unit is redone, even when the Parquet still matches.
 """
 
 from __future__ import annotations
@@ -17,8 +21,12 @@ from pathlib import Path
 from hmpo.atomic import atomic_write_json
 from manifests.layout import manifest_path, sidecar_path
 from manifests.schema import SCHEMA_VERSION
+from pipeline.versions import sha256_json
 
-SIDECAR_FORMAT = 1
+# 2: the sidecar holds its own sha256. Format-1 sidecars cannot be checked, so their units
+# are redone (to the same Parquet bytes) rather than trusted.
+SIDECAR_FORMAT = 2
+SELF_SHA_FIELD = "sidecar_sha256"
 
 
 def write_sidecar(
@@ -32,30 +40,42 @@ def write_sidecar(
     rows: int,
     summary: dict,
 ) -> None:
-    atomic_write_json(
-        sidecar_path(out, stage, sequence),
-        {
-            "format": SIDECAR_FORMAT,
-            "schema_version": SCHEMA_VERSION,
-            "stage": stage,
-            "sequence": sequence,
-            "key": key,
-            **parts,
-            "output_sha256": output_sha256,
-            "output_bytes": output_bytes,
-            "rows": rows,
-            "summary": summary,
-        },
-    )
+    value = {
+        "format": SIDECAR_FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "stage": stage,
+        "sequence": sequence,
+        "key": key,
+        **parts,
+        "output_sha256": output_sha256,
+        "output_bytes": output_bytes,
+        "rows": rows,
+        "summary": summary,
+    }
+    value[SELF_SHA_FIELD] = sha256_json(value)
+    atomic_write_json(sidecar_path(out, stage, sequence), value)
 
 
-def read_sidecar(out: str | os.PathLike, stage: str, sequence: str) -> dict | None:
-    """The sidecar's contents, or None if it is missing or unreadable."""
+def _load(out: str | os.PathLike, stage: str, sequence: str) -> dict | None:
     try:
         value = json.loads(sidecar_path(out, stage, sequence).read_text())
     except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
         return None
-    return value if isinstance(value, dict) and value.get("format") == SIDECAR_FORMAT else None
+    return value if isinstance(value, dict) else None
+
+
+def read_sidecar(out: str | os.PathLike, stage: str, sequence: str) -> dict | None:
+    """The sidecar's contents (without its own hash), or None if it is missing, unreadable,
+    of another format or edited since it was written."""
+    value = _load(out, stage, sequence)
+    if value is None or value.get("format") != SIDECAR_FORMAT:
+        return None
+    claimed = value.pop(SELF_SHA_FIELD, None)
+    try:
+        actual = sha256_json(value)
+    except (TypeError, ValueError):  # NaN or the like edited in: not ours
+        return None
+    return value if claimed == actual else None
 
 
 def file_sha256(path: Path) -> str | None:
@@ -84,6 +104,12 @@ def remove_unit(out: str | os.PathLike, stage: str, sequence: str) -> None:
 
 
 def remove_incomplete(out: str | os.PathLike, stage: str, sequence: str) -> None:
-    """Delete a unit's outputs unless they are a complete pair (a previous good output stays)."""
-    if complete(out, stage, sequence) is None:
+    """Delete a unit's outputs unless the Parquet is the one its sidecar records.
+
+    Only a provably half-written pair goes: a pair of an older sidecar format or with an
+    edited sidecar is not trusted for skipping, but its Parquet is good work and stays.
+    """
+    value = _load(out, stage, sequence)
+    recorded = value.get("output_sha256") if value is not None else None
+    if recorded is None or file_sha256(manifest_path(out, stage, sequence)) != recorded:
         remove_unit(out, stage, sequence)

@@ -42,6 +42,8 @@ class JobSpec:
     # The head-camera origin that stands for the dataset's colour camera.
     camera_stream: str = "link"
     force: bool = False
+    # Deal every sequence's fold again instead of keeping the product's (pipeline.folds).
+    reassign_folds: bool = False
 
     def identity(self) -> tuple:
         """What distinguishes two specs for the per-process context cache."""

@@ -81,7 +81,11 @@ class IndexStage(Stage):
     def prepare(self, ctx: Context, sequence: str, extra=None) -> Prepared:
         seq = ctx.reader.read_sequence(sequence)
         if seq.n_frames == 0:
-            raise UnitFailure("no_frames", f"{sequence}: the reader kept no frame")
+            reasons = ", ".join(f"{k} {v}" for k, v in sorted(seq.quarantine_reasons().items()))
+            raise UnitFailure(
+                "no_frames",
+                f"{sequence}: the reader kept no frame (quarantined: {reasons or 'none'})",
+            )
         table = sequence_table(seq, ctx.joint_set.n_joints)
         summary = sequence_summary(seq)
         digest = hashlib.sha256(table_bytes(table) + canonical_json(summary)).hexdigest()

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from collections.abc import Iterable
 
 import pyarrow as pa
 
 import hmpo
+from manifests.info import INFO_VERSION
 from manifests.layout import manifest_path
 from manifests.schema import (
     FUTURE_OFFSETS_S,
@@ -17,7 +19,7 @@ from manifests.schema import (
     column_types,
 )
 from pipeline.context import Context
-from pipeline.folds import frames_per_fold
+from pipeline.folds import FOLD_METHOD, frames_per_fold
 from pipeline.registry import STAGE_ORDER, get_stage
 from pipeline.worker import FAILED, UnitResult
 
@@ -92,9 +94,12 @@ def build_info(ctx: Context, results: dict[str, list[UnitResult]]) -> dict:
         )
     return {
         "schema_version": SCHEMA_VERSION,
+        "info_version": INFO_VERSION,
         "hmpo_version": hmpo.__version__,
         "pyarrow_version": pa.__version__,
         "dataset": spec.dataset,
+        # Absolute, from where the job ran: a consumer elsewhere must read the same files.
+        "root": os.path.abspath(spec.root),
         "reader": {"name": spec.dataset, "params": dict(sorted(spec.reader_params.items()))},
         "fps": float(reader.fps),
         "joint_set": {
@@ -130,6 +135,7 @@ def build_info(ctx: Context, results: dict[str, list[UnitResult]]) -> dict:
         },
         "folds": {
             "n_folds": N_FOLDS,
+            "method": FOLD_METHOD,
             "assignment": dict(sorted(assignment.items())),
             "frames_per_fold": frames_per_fold(assignment, frames),
         },
@@ -177,7 +183,7 @@ def build_report(
     total = seconds.get("total", 0.0)
     return {
         "dataset": ctx.spec.dataset,
-        "root": str(ctx.spec.root),
+        "root": os.path.abspath(ctx.spec.root),
         "out": str(ctx.spec.out),
         "executor": executor,
         "workers": workers,
@@ -215,6 +221,13 @@ def format_report(report: dict) -> str:
     if c["labels_original"]:
         lines.append("labels (original):  " + _counter_text(c["labels_original"]))
     lines.append("quarantined frames: " + (_counter_text(c["quarantined"]) or "none"))
+    for q in report.get("quarantine", [])[:_EXAMPLES]:  # where the first ones entered
+        where = f"{q['file']}:{q['line']}" if q.get("line") is not None else q["file"]
+        lines.append(
+            f"  {q['sequence']}: {where} frame {q['frame']}: {q['reason']} ({q['detail']})"
+        )
+    if len(report.get("quarantine", [])) > _EXAMPLES:
+        lines.append(f"  ... {len(report['quarantine']) - _EXAMPLES} more in report.json")
     for w in report.get("warnings", []):
         lines.append(f"warning: {w['message']}")
     if report["failures"]:
@@ -222,6 +235,10 @@ def format_report(report: dict) -> str:
         for f in report["failures"]:
             lines.append(f"  {f['stage']}/{f['sequence']}: {f['reason']}: {f['detail']}")
     return "\n".join(lines)
+
+
+# Quarantined frames shown in the terminal report; report.json lists them all.
+_EXAMPLES = 5
 
 
 def _counter_text(counter: dict) -> str:

@@ -1,23 +1,32 @@
-"""One unit of work, as every executor runs it: check the sidecar, run the stage, commit.
+"""One unit of work, as every executor runs it: check the sidecar, run the stage; then commit.
+
+:func:`execute` runs wherever the executor puts it (this process, a pool worker, a Ray
+task) and never writes into the output folder: it returns the encoded Parquet with the
+result, and :func:`commit` writes it, in the runner's process, the one that holds the
+folder's lock. So a worker that outlives its job (its parent killed) has nothing it could
+write, and two jobs never write one folder.
 
 :func:`execute` never raises for a bad unit: a reader error, a planner failure or any
 other exception becomes a ``failed`` :class:`UnitResult` with a reason code and detail.
-A half-written output (a Parquet its sidecar does not vouch for) is removed, but a
-complete pair from an earlier run is kept: a failure never deletes good work, and the
-kept pair is not part of the product (``info.json`` lists only units that passed).
-Only the runner decides what a failure means for the job.
+On a failure :func:`commit` removes a half-written output (a Parquet its sidecar does not
+vouch for), but a complete pair from an earlier run is kept: a failure never deletes good
+work, and the kept pair is not part of the product (``info.json`` lists only units that
+passed). Only the runner decides what a failure means for the job.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+from hmpo.atomic import unwritable
 from loaders import DatasetFormatError
 from manifests.layout import manifest_path
-from manifests.parquet import write_manifest
+from manifests.parquet import manifest_bytes, write_manifest_bytes
 from manifests.schema import SCHEMA_VERSION, ManifestError
 from pipeline.context import context_for
 from pipeline.registry import get_stage
@@ -27,6 +36,15 @@ from pipeline.stages import UnitFailure
 from pipeline.versions import sha256_json, unit_key
 
 DONE, SKIPPED, FAILED = "done", "skipped", "failed"
+
+
+@dataclass(frozen=True)
+class PendingOutput:
+    """A finished unit's outputs, not yet written: the Parquet bytes and the sidecar's parts."""
+
+    data: bytes
+    key: str
+    parts: dict
 
 
 @dataclass
@@ -42,6 +60,8 @@ class UnitResult:
     summary: dict = field(default_factory=dict)
     reason: str | None = None
     detail: str | None = None
+    # Set by execute on a done unit until commit writes it.
+    pending: PendingOutput | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -55,7 +75,7 @@ class Task:
 
 
 def execute(task: Task) -> UnitResult:
-    """Run one unit (skipping it when its sidecar is up to date)."""
+    """Run one unit (skipping it when its sidecar is up to date); writes nothing."""
     start = time.perf_counter()
     spec, name, sequence = task.spec, task.stage, task.sequence
     stage = get_stage(name)
@@ -73,26 +93,52 @@ def execute(task: Task) -> UnitResult:
                     sidecar["output_sha256"], sidecar["summary"],
                 )  # fmt: skip
         output = stage.run_unit(ctx, sequence, prepared)
-        path = manifest_path(spec.out, name, sequence)
-        sha, size = write_manifest(output.table, path, name, ctx.joint_set.n_joints)
+        where = str(manifest_path(spec.out, name, sequence))
+        data = manifest_bytes(output.table, name, ctx.joint_set.n_joints, where)
         parts = {"inputs": prepared.digest, "code_version": code, "params": params,
                  "params_sha256": sha256_json(params)}  # fmt: skip
-        write_sidecar(
-            spec.out, name, sequence, key, parts, sha, size, output.table.num_rows, output.summary
-        )
         return UnitResult(
-            name, sequence, DONE, time.perf_counter() - start, output.table.num_rows, sha,
-            output.summary,
+            name, sequence, DONE, time.perf_counter() - start, output.table.num_rows,
+            hashlib.sha256(data).hexdigest(), output.summary,
+            pending=PendingOutput(data, key, parts),
         )  # fmt: skip
     except Exception as error:  # every failure is recorded on the unit, never raised
         reason, detail = _describe(error)
-        try:
-            remove_incomplete(spec.out, name, sequence)
-        except OSError as cleanup:
-            detail += f" (and removing its half-written outputs failed: {cleanup})"
         return UnitResult(
             name, sequence, FAILED, time.perf_counter() - start, reason=reason, detail=detail
         )
+
+
+def commit(out: str | os.PathLike, result: UnitResult) -> UnitResult:
+    """Write a done unit's Parquet, then its sidecar; clean up after a failed one.
+
+    Runs in the lock holder's process. An error that stops every write (no space, a
+    read-only or forbidden folder: :func:`hmpo.atomic.unwritable`) is raised, for the
+    runner to stop the job; any other write error fails this unit only.
+    """
+    pending, result.pending = result.pending, None
+    if pending is not None:
+        path = manifest_path(out, result.stage, result.sequence)
+        try:
+            sha, size = write_manifest_bytes(path, pending.data)
+            write_sidecar(
+                out, result.stage, result.sequence, pending.key, pending.parts, sha, size,
+                result.rows, result.summary,
+            )  # fmt: skip
+        except OSError as error:
+            if unwritable(error) is not None:
+                raise
+            reason, detail = _describe(error)
+            result = replace(result, status=FAILED, reason=reason, detail=detail, rows=0,
+                             output_sha256=None, summary={})  # fmt: skip
+    if result.status == FAILED:
+        try:
+            remove_incomplete(out, result.stage, result.sequence)
+        except OSError as cleanup:
+            result.detail = (
+                f"{result.detail} (and removing its half-written outputs failed: {cleanup})"
+            )
+    return result
 
 
 def _describe(error: Exception) -> tuple[str, str]:

@@ -90,7 +90,7 @@ def test_sample_contract(ds, table):
         "skeleton": ((h, j, 3), torch.float32),
         "skeleton_visible": ((h, j), torch.bool),
         "history_pad": ((h,), torch.bool),
-        "crop_window": ((3,), torch.float32),
+        "crop_window": ((h, 3), torch.float32),
         "future_joints": ((k, j, 3), torch.float32),
         "future_joints_valid": ((k, j), torch.bool),
         "future_pad": ((k,), torch.bool),
@@ -109,7 +109,8 @@ def test_sample_contract(ds, table):
     assert sample["occlusion_depth"].max() == BACKGROUND_DEPTH
     # The crop window is the colour crop's place in the frame, in frame widths / heights.
     roi, cam = ds.crop_for(int(sample["index"])).colour, ds.colour_camera
-    u, v, side = sample["crop_window"].tolist()
+    assert (sample["crop_window"] == sample["crop_window"][-1]).all()  # one window per sample
+    u, v, side = sample["crop_window"][-1].tolist()
     assert u * cam.width == pytest.approx(roi.x0 + roi.width / 2, abs=1e-3)
     assert v * cam.height == pytest.approx(roi.y0 + roi.height / 2, abs=1e-3)
     assert side * cam.width == pytest.approx(roi.width, abs=1e-3)
@@ -403,6 +404,11 @@ def test_data_root_resolution(product, tmp_path):
         (copy / name).write_bytes((out / name).read_bytes())
     for stage in ("index", "robot", "occlusion", "folds"):
         (copy / stage).symlink_to(out / stage)
+    # info.json records the root absolute: a copy elsewhere (no report.json) still finds it.
+    assert OcclusionDataset(copy, split="val").data_root == root.resolve()
+    info = json.loads((copy / "info.json").read_text())
+    del info["root"], info["info_version"]  # a product of an older hmpo
+    write_info(copy, info)
     with pytest.raises(ValueError, match="data_root"):
         OcclusionDataset(copy, split="val")  # no report.json: nothing says where frames are
     OcclusionDataset(copy, split="val", channels=("skeleton",))  # no images, no root needed

@@ -37,6 +37,8 @@ def copy(built, tmp_path):
     """A private copy of the raw folder and of its finished product."""
     shutil.copytree(built / "raw", tmp_path / "raw")
     shutil.copytree(built / "out", tmp_path / "out")
+    # As if built here: info.json records the absolute raw root, that of this copy.
+    write_info(tmp_path / "out", {**load_info(tmp_path / "out"), "root": str(tmp_path / "raw")})
     return tmp_path / "raw", tmp_path / "out"
 
 

@@ -58,7 +58,7 @@ def test_skeleton_only_watchnpatch_and_params(tmp_path, capsys):
 def test_unreadable_dataset_is_an_error_not_a_crash(tmp_path, capsys):
     report = inspect_dataset("utkinect", tmp_path / "absent")
     assert "not a directory" in report["error"] and report["totals"]["sequences"] == 0
-    assert main(["--dataset", "occlusion_mocap", "--root", str(tmp_path / "absent")]) == 1
+    assert main(["--dataset", "occlusion_mocap", "--root", str(tmp_path / "absent")]) == 2
     assert "ERROR" in capsys.readouterr().out
 
 

@@ -7,6 +7,7 @@ import pytest
 from dataset_fixtures import build_mocap, colour_images, depth_images, mocap_sequence
 
 from loaders import get_reader
+from loaders.formats.common import encode_image
 from loaders.formats.occlusion_mocap import (
     DEFAULT_TRANSFORM_FILE,
     TRANSFORM_FILE,
@@ -55,8 +56,9 @@ def _record(t, seed):
 def test_record_i_is_the_ith_image_from_the_smallest_number_and_bad_lines_keep_their_slot(tmp_path):
     seq_dir = tmp_path / "walk"
     (seq_dir / "rgb").mkdir(parents=True)
+    png = encode_image(colour_images(1, 4, 3)[0], ".png")  # the index checks each header
     for n in (12, 9, 15, 10):  # not zero padded, gaps
-        (seq_dir / "rgb" / f"{n}.png").write_bytes(b"")
+        (seq_dir / "rgb" / f"{n}.png").write_bytes(png)
     rows = [_record(1000 + 66.7 * i, i) for i in range(5)]
     rows[1] = rows[1][:30]  # truncated record
     rows[3][5:8] = [0, 0, 0]  # joint 1 missing

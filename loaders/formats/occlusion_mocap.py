@@ -25,7 +25,7 @@ import numpy as np
 
 from hmpo.camera import OCCLUSION_MOCAP_COLOUR, OCCLUSION_MOCAP_DEPTH, PinholeCamera
 from hmpo.skeletons import OCCLUSION_MOCAP
-from loaders.base import DatasetReader, register_reader
+from loaders.base import MAX_DISTANCE_M, DatasetReader, positive, register_reader
 from loaders.formats.common import (
     atomic_write_bytes,
     atomic_write_text,
@@ -40,6 +40,7 @@ from loaders.formats.common import (
     writable_frame_numbers,
     write_cameras,
 )
+from loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
 from loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
 
 GROUND_TRUTH = "groundTruth.txt"
@@ -69,9 +70,17 @@ def default_transform() -> np.ndarray:
 
 
 def _numbered_pngs(directory: Path) -> dict[int, str]:
+    # A name too long for an exact number is not a frame of this format: left out.
     return {
-        int(n[:-4]): n for n in list_names(directory) if n.endswith(".png") and n[:-4].isdigit()
+        int(n[:-4]): n
+        for n in list_names(directory)
+        if n.endswith(".png") and n[:-4].isdigit() and len(n) <= 19
     }
+
+
+def _frame(number: int) -> int | None:
+    # Records with no place in the image numbering (-1) have no frame number to report.
+    return int(number) if number >= 0 else None
 
 
 @register_reader("occlusion_mocap")
@@ -99,6 +108,8 @@ class OcclusionMocapReader(DatasetReader):
 
     name = "occlusion_mocap"
     joint_set = OCCLUSION_MOCAP
+    colour_format, depth_format = "png", "png16"
+    layout = "<sequence>/groundTruth.txt with rgb/ and depth/ folders"
 
     def __init__(
         self,
@@ -108,14 +119,20 @@ class OcclusionMocapReader(DatasetReader):
         transform_file: str | Path | None = None,
         timestamps: str = "auto",
         timestamp_unit_s: float | None = None,
+        max_distance_m: float = MAX_DISTANCE_M,
+        verify_images: bool = False,
     ) -> None:
-        super().__init__(root)
+        super().__init__(root, max_distance_m, verify_images)
         if timestamps not in ("auto", "frames"):
-            raise ValueError(f"timestamps must be 'auto' or 'frames', not {timestamps!r}")
-        self.fps = float(fps)
-        self.depth_scale_to_m = float(depth_scale_to_m)
+            raise ValueError(
+                f"reader parameter timestamps must be 'auto' or 'frames', not {timestamps!r}"
+            )
+        self.fps = positive("fps", fps)
+        self.depth_scale_to_m = positive("depth_scale_to_m", depth_scale_to_m)
         self.timestamps = timestamps
-        self.timestamp_unit_s = timestamp_unit_s
+        self.timestamp_unit_s = (
+            None if timestamp_unit_s is None else positive("timestamp_unit_s", timestamp_unit_s)
+        )
         if transform_file is None:
             local = self.root / TRANSFORM_FILE
             transform_file = local if local.is_file() else DEFAULT_TRANSFORM_FILE
@@ -140,49 +157,66 @@ class OcclusionMocapReader(DatasetReader):
         parsed = parse_number_lines(text, N_COLUMNS)
         # Record i is the i-th non-blank line, bad or not, so a bad line keeps its frame slot.
         record_lines = [i for i, line in enumerate(text.splitlines(), 1) if line.strip()]
+        if not record_lines:
+            raise DatasetFormatError(rel, "the ground-truth file is empty (no record)")
         record_of = {line: i for i, line in enumerate(record_lines)}
         rgb, dep = (
             _numbered_pngs(self.root / name / "rgb"),
             _numbered_pngs(self.root / name / "depth"),
         )
         notes: Counter = Counter()
-        numbers = sorted(set(rgb) | set(dep))
-        if not numbers:
-            notes["frame_numbers_from_records"] += 1
-        n_records = len(record_lines)
-        if n_records > len(numbers):
-            if numbers:
-                notes["records_without_image"] += n_records - len(numbers)
-            start = numbers[-1] + 1 if numbers else 0
-            numbers += range(start, start + n_records - len(numbers))
-        elif n_records < len(numbers):
-            notes["images_without_record"] += len(numbers) - n_records
-        frame_of_record = np.array(numbers[:n_records], dtype=np.int64)
-
-        quarantine = [
-            QuarantinedFrame(rel, reason, detail, line, int(frame_of_record[record_of[line]]))
-            for line, reason, detail in parsed.bad
-        ]
         records = np.array(
             [record_of[line] for line in parsed.line_numbers.tolist()], dtype=np.int64
         )
-        frames = frame_of_record[records]
         values = parsed.values
+        frame_of_record, gaps = self._frames_of_records(
+            sorted(set(rgb) | set(dep)), len(record_lines), records, values[:, 0], notes
+        )
+        quarantine = [
+            QuarantinedFrame(rel, reason, detail, line, _frame(frame_of_record[record_of[line]]))
+            for line, reason, detail in parsed.bad
+        ]
         mm = values[:, 2:].reshape(-1, OCCLUSION_MOCAP.n_joints, 3)
-        missing = ~np.isfinite(mm).all(axis=2) | (mm == 0).all(axis=2)
-        skeleton = mm * 1e-3 @ self.transform[:3, :3].T + self.transform[:3, 3]
-        skeleton[missing] = np.nan
-        notes["missing_joints"] += int(missing.sum())
+        with np.errstate(over="ignore", invalid="ignore"):
+            camera = mm * 1e-3 @ self.transform[:3, :3].T + self.transform[:3, 3]
+        missing, impossible = joint_states(mm, camera, self.max_distance_m)
+        frames = frame_of_record[records]
+        good = np.ones(len(records), dtype=bool)
+        for k in range(len(records)):
+            line, frame = int(parsed.line_numbers[k]), _frame(frames[k])
+            if records[k] in gaps:
+                quarantine.append(QuarantinedFrame(rel, "image_gap", gaps[records[k]], line, frame))
+            elif impossible[k].any():
+                detail = coordinate_detail(
+                    mm[k], camera[k], impossible[k], OCCLUSION_MOCAP.joints, self.max_distance_m
+                )
+                quarantine.append(
+                    QuarantinedFrame(rel, "impossible_coordinates", detail, line, frame)
+                )
+            else:
+                continue
+            good[k] = False
+        frames = frames[good]
         colour = [f"{name}/rgb/{rgb[n]}" if n in rgb else None for n in frames.tolist()]
         depth = [f"{name}/depth/{dep[n]}" if n in dep else None for n in frames.tolist()]
+        ok, bad_images = screen_images(self, colour, depth, frames)
+        quarantine += bad_images
+        keep = np.flatnonzero(good)[ok]
+        frames, camera, missing = frames[ok], camera[keep], missing[keep]
+        colour = [p for p, g in zip(colour, ok, strict=True) if g]
+        depth = [p for p, g in zip(depth, ok, strict=True) if g]
+        skeleton = camera.copy()
+        skeleton[missing] = np.nan
+        notes["missing_joints"] += int(missing.sum())
         notes["missing_colour"] += colour.count(None)
         notes["missing_depth"] += depth.count(None)
+        quarantine.sort(key=lambda q: (q.file != rel, q.line or 0, q.frame or 0))
         return Sequence(
             dataset=self.name,
             name=name,
             joint_set=OCCLUSION_MOCAP.name,
             frame_numbers=frames,
-            timestamps=self._timestamps(values[:, 0], frames, notes),
+            timestamps=self._timestamps(values[keep, 0], frames, notes),
             colour_paths=colour,
             depth_paths=depth,
             skeleton=skeleton,
@@ -193,16 +227,82 @@ class OcclusionMocapReader(DatasetReader):
             notes=dict(+notes),
         )
 
+    def _frames_of_records(
+        self,
+        numbers: list[int],
+        n_records: int,
+        records: np.ndarray,
+        stamps: np.ndarray,
+        notes: Counter,
+    ) -> tuple[np.ndarray, dict[int, str]]:
+        """(frame number per record, record -> why it is a gap) from the image numbers.
+
+        With fewer images than records, an image may have been lost: if the good
+        records' timestamps place every image exactly, records go by time, and one whose
+        image is missing between others is a gap (quarantined) instead of shifting every
+        later record onto the next image. Otherwise record i is the i-th image.
+        """
+        if not numbers:
+            notes["frame_numbers_from_records"] += 1
+        elif n_records > len(numbers):
+            placed = self._place_by_time(numbers, n_records - len(numbers), stamps)
+            if placed is not None:
+                notes["records_placed_by_timestamps"] += 1
+                frame_of_record = np.full(n_records, -1, dtype=np.int64)
+                frame_of_record[records] = placed
+                lost = ~np.isin(placed, numbers)
+                # Between two images, a record without its image lost it; past the ends,
+                # the recording simply has no image (kept, as surplus records are).
+                inside = lost & (placed > numbers[0]) & (placed < numbers[-1])
+                notes["records_without_image"] += int(np.count_nonzero(lost & ~inside))
+                gap = (
+                    "no image {} in rgb/ or depth/, though the record's timestamp puts one "
+                    "there (the images after it keep their records)"
+                )
+                gaps = {int(records[k]): gap.format(placed[k]) for k in np.flatnonzero(inside)}
+                return frame_of_record, gaps
+        if n_records > len(numbers):
+            if numbers:
+                notes["records_without_image"] += n_records - len(numbers)
+            start = numbers[-1] + 1 if numbers else 0
+            numbers = numbers + list(range(start, start + n_records - len(numbers)))
+        elif n_records < len(numbers):
+            notes["images_without_record"] += len(numbers) - n_records
+        return np.array(numbers[:n_records], dtype=np.int64), {}
+
+    def _place_by_time(self, numbers: list[int], lost: int, stamps: np.ndarray):
+        """Image number of each good record by its timestamp, if that explains every image."""
+        unit = self._unit(stamps)
+        if unit is None:
+            return None
+        steps = np.diff(stamps) * unit * self.fps
+        whole = np.round(steps)
+        if (whole < 1).any() or (np.abs(steps - whole) > 0.25).any():
+            return None  # not on one frame grid: the timestamps cannot place images
+        offsets = np.concatenate([[0], np.cumsum(whole)]).astype(np.int64)
+        for j in range(min(len(offsets), lost + 1)):  # the first image's record
+            placed = numbers[0] - offsets[j] + offsets
+            if np.isin(numbers, placed).all():
+                return placed
+        return None
+
+    def _unit(self, stamps: np.ndarray) -> float | None:
+        """Seconds per timestamp unit, if the stamps increase at about 1/fps in one of them."""
+        if len(stamps) < 2 or not np.isfinite(stamps).all():
+            return None
+        steps = np.diff(stamps)
+        if not (steps > 0).all():
+            return None
+        step = float(np.median(steps))
+        units = (self.timestamp_unit_s,) if self.timestamp_unit_s else _UNITS
+        unit = min(units, key=lambda u: abs(math.log(step * u * self.fps)))
+        return unit if abs(math.log(step * unit * self.fps)) < math.log(2.0) else None
+
     def _timestamps(self, stamps: np.ndarray, frames: np.ndarray, notes: Counter) -> np.ndarray:
-        if self.timestamps == "auto" and len(stamps) >= 2 and np.isfinite(stamps).all():
-            steps = np.diff(stamps)
-            if (steps > 0).all():
-                step = float(np.median(steps))
-                units = (self.timestamp_unit_s,) if self.timestamp_unit_s else _UNITS
-                unit = min(units, key=lambda u: abs(math.log(step * u * self.fps)))
-                if abs(math.log(step * unit * self.fps)) < math.log(2.0):
-                    notes["timestamps_from_records"] += 1
-                    return (stamps - stamps[0]) * unit
+        unit = self._unit(stamps) if self.timestamps == "auto" else None
+        if unit is not None:
+            notes["timestamps_from_records"] += 1
+            return (stamps - stamps[0]) * unit
         notes["timestamps_from_frame_numbers"] += 1
         return (frames - (frames[0] if len(frames) else 0)) / self.fps
 

@@ -69,6 +69,14 @@ def read_opencv_xml_image(path: Path, shown: str) -> np.ndarray:
         values = np.array(tokens, dtype=np.float64 if dtype.kind == "f" else np.int64)
     except ValueError as e:
         raise DatasetFormatError(shown, f"non-numeric depth data ({e})") from e
+    if dtype.kind in "iu" and values.size:
+        # astype would wrap a value past the type's range (70000 -> 4464 for uint16).
+        info = np.iinfo(dtype)
+        bad = values[(values < info.min) | (values > info.max)]
+        if bad.size:
+            raise DatasetFormatError(
+                shown, f"value {bad[0]} does not fit dt {field('dt')!r} ({info.min}..{info.max})"
+            )
     image = values.astype(dtype).reshape(height, width)
     origin = node.find("origin")
     if origin is not None and (origin.text or "").strip() == "bottom-left":

@@ -25,7 +25,7 @@ from hmpo.camera import (
     optical_to_kinect,
 )
 from hmpo.skeletons import KINECT_V1
-from loaders.base import DatasetReader, register_reader
+from loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
 from loaders.formats.common import (
     atomic_write_bytes,
     atomic_write_text,
@@ -38,6 +38,15 @@ from loaders.formats.common import (
     read_text,
     writable_frame_numbers,
     write_cameras,
+)
+from loaders.formats.frame_checks import (
+    MAX_FRAME_NUMBER,
+    coordinate_detail,
+    frame_number_problems,
+    in_order,
+    joint_states,
+    order_detail,
+    screen_images,
 )
 from loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
 from loaders.formats.utkinect_labels import LabelBlock, paint_segments, parse_action_labels
@@ -65,16 +74,23 @@ class UTKinectReader(DatasetReader):
     - ``strict_labels`` (default False): a label block for a sequence without a
       joints file (a partial copy) is ignored and reported by :meth:`dataset_warnings`;
       True makes it a DatasetFormatError naming the file and line.
+    - ``max_distance_m``, ``verify_images``: see :class:`~loaders.base.DatasetReader`.
 
     Joints lines with the wrong number of values or a non-number are quarantined
     (``too_few_values``, ``too_many_values``, ``non_numeric``), as are lines whose
-    frame number is not a whole number (``bad_frame_number``) or goes backwards
-    (``frame_out_of_order``). Repeats of the previous frame number are dropped and
-    counted in ``duplicates_dropped``. A joint that is all zeros or not finite is
-    missing (NaN, NOT_TRACKED); every other joint is TRACKED (the format has no
-    tracking state). Skeletons are taken as the colour optical frame after the
-    axis change, with no depth-to-colour offset: the hand-tuned colour intrinsics
-    project them onto the person (``depth_to_colour`` is exposed for callers).
+    frame number is negative, fractional or beyond 2**53 (``bad_frame_number``), lines
+    off the longest run of lines in frame order (``frame_out_of_order``: one bogus
+    number costs its line only), and lines with an infinite coordinate or a joint
+    farther than ``max_distance_m`` (``impossible_coordinates``). Repeats of the
+    previous frame number are dropped and counted in ``duplicates_dropped``. A
+    frame whose image fails its check is quarantined with the image's reason
+    (:mod:`loaders.formats.image_checks`), and so are the frames of a label segment
+    whose label is not UTF-8 (``undecodable_label``). A joint that is all zeros or NaN
+    is missing (NaN, NOT_TRACKED); every other joint is TRACKED (the format has no
+    tracking state). An empty joints file is a DatasetFormatError. Skeletons are taken
+    as the colour optical frame after the axis change, with no depth-to-colour offset:
+    the hand-tuned colour intrinsics project them onto the person (``depth_to_colour``
+    is exposed for callers).
 
     Labels (:mod:`loaders.formats.utkinect_labels`): boundaries snap to the nearest
     existing frame inside the segment, ``NaN NaN`` segments are skipped and counted,
@@ -83,6 +99,8 @@ class UTKinectReader(DatasetReader):
 
     name = "utkinect"
     joint_set = KINECT_V1
+    colour_format, depth_format = "jpeg", "opencv_xml"
+    layout = "joints/joints_<sequence>.txt files"
 
     def __init__(
         self,
@@ -91,12 +109,14 @@ class UTKinectReader(DatasetReader):
         depth_scale_to_m: float = 1e-4,
         x_right: bool = True,
         strict_labels: bool = False,
+        max_distance_m: float = MAX_DISTANCE_M,
+        verify_images: bool = False,
     ) -> None:
-        super().__init__(root)
-        self.seconds_per_count = float(seconds_per_count)
-        self.depth_scale_to_m = float(depth_scale_to_m)
-        self.x_right = x_right
-        self.strict_labels = strict_labels
+        super().__init__(root, max_distance_m, verify_images)
+        self.seconds_per_count = positive("seconds_per_count", seconds_per_count)
+        self.depth_scale_to_m = positive("depth_scale_to_m", depth_scale_to_m)
+        self.x_right = boolean("x_right", x_right)
+        self.strict_labels = boolean("strict_labels", strict_labels)
         # Kept frames are at least two counts apart: 30 frames/s at the default clock.
         self.fps = 0.5 / self.seconds_per_count
         self._depth_to_colour = KINECT_V1_DEPTH_TO_COLOUR
@@ -157,6 +177,8 @@ class UTKinectReader(DatasetReader):
             raise DatasetFormatError(rel, f"no joints file for sequence {name!r}")
         text = read_text(self.path(rel), rel)
         parsed = parse_number_lines(text, N_COLUMNS)
+        if not parsed.bad and not len(parsed.values):
+            raise DatasetFormatError(rel, "the joints file is empty (no joints line)")
         text_lines = text.splitlines() if parsed.bad else []
         quarantine = [
             QuarantinedFrame(rel, reason, detail, line, _first_int(text_lines[line - 1]))
@@ -164,39 +186,57 @@ class UTKinectReader(DatasetReader):
         ]
         values, lines = parsed.values, parsed.line_numbers
         raw = values[:, 0]
-        whole = np.isfinite(raw) & (raw >= 0) & (raw == np.round(raw))
-        for i in np.flatnonzero(~whole):
-            quarantine.append(
-                QuarantinedFrame(rel, "bad_frame_number", f"frame number {raw[i]!r}", int(lines[i]))
+        xyz = values[:, 1:].reshape(-1, KINECT_V1.n_joints, 3)
+        missing, impossible = joint_states(xyz, xyz, self.max_distance_m)
+        ok = np.ones(len(raw), dtype=bool)
+        for i, detail in frame_number_problems(raw).items():
+            quarantine.append(QuarantinedFrame(rel, "bad_frame_number", detail, int(lines[i])))
+            ok[i] = False
+        for i in np.flatnonzero(ok & impossible.any(axis=1)).tolist():
+            detail = coordinate_detail(
+                xyz[i], xyz[i], impossible[i], KINECT_V1.joints, self.max_distance_m
             )
-        values, lines = values[whole], lines[whole]
-        frames = values[:, 0].astype(np.int64)
-        previous = (
-            np.concatenate([[-1], np.maximum.accumulate(frames)[:-1]]) if len(frames) else frames
-        )
-        keep = frames > previous
-        for i in np.flatnonzero(frames < previous):
+            quarantine.append(
+                QuarantinedFrame(rel, "impossible_coordinates", detail, int(lines[i]), int(raw[i]))
+            )
+            ok[i] = False
+        rows = np.flatnonzero(ok)
+        frames = raw[rows].astype(np.int64)
+        ordered = in_order(frames)
+        for k in np.flatnonzero(~ordered).tolist():
             quarantine.append(
                 QuarantinedFrame(
                     rel,
                     "frame_out_of_order",
-                    f"frame {frames[i]} after frame {previous[i]}",
-                    int(lines[i]),
-                    int(frames[i]),
+                    order_detail(frames, ordered, k),
+                    int(lines[rows[k]]),
+                    int(frames[k]),
                 )
             )
-        duplicates = int(np.count_nonzero(frames == previous))
-        frames, xyz = frames[keep], values[keep, 1:].reshape(-1, KINECT_V1.n_joints, 3)
-        missing = ~np.isfinite(xyz).all(axis=2) | (xyz == 0).all(axis=2)
-        skeleton = kinect_to_optical(xyz, self.x_right)
-        skeleton[missing] = np.nan
-        tracking = np.where(missing, NOT_TRACKED, TRACKED).astype(np.int8)
-        notes: Counter = Counter(missing_joints=int(missing.sum()))
-
+        rows, frames = rows[ordered], frames[ordered]
+        first = np.ones(len(frames), dtype=bool)
+        first[1:] = frames[1:] != frames[:-1]  # a repeated frame number keeps its first line
+        duplicates = int(np.count_nonzero(~first))
+        rows, frames = rows[first], frames[first]
+        notes: Counter = Counter()
+        good, bad_labels = self._undecodable_labels(name, frames)
+        quarantine += bad_labels
+        rows, frames = rows[good], frames[good]
+        colour, depth = self._image_paths(name, frames)
+        good, bad_images = screen_images(self, colour, depth, frames)
+        quarantine += bad_images
+        rows, frames = rows[good], frames[good]
+        colour = [p for p, g in zip(colour, good, strict=True) if g]
+        depth = [p for p, g in zip(depth, good, strict=True) if g]
+        skeleton = kinect_to_optical(xyz[rows], self.x_right)
+        skeleton[missing[rows]] = np.nan
+        tracking = np.where(missing[rows], NOT_TRACKED, TRACKED).astype(np.int8)
+        notes["missing_joints"] += int(missing[rows].sum())
         labels, label_notes = self._labels(name, frames)
         notes.update(label_notes)
-        colour, depth, n_missing = self._image_paths(name, frames, notes)
-        quarantine.sort(key=lambda q: q.line or 0)
+        notes["missing_colour"] += colour.count(None)
+        notes["missing_depth"] += depth.count(None)
+        quarantine.sort(key=lambda q: _quarantine_order(q, rel))
         return Sequence(
             dataset=self.name,
             name=name,
@@ -210,9 +250,26 @@ class UTKinectReader(DatasetReader):
             labels=labels,
             quarantine=quarantine,
             duplicates_dropped=duplicates,
-            missing_images=n_missing,
+            missing_images=colour.count(None) + depth.count(None),
             notes=dict(+notes),
         )
+
+    def _undecodable_labels(
+        self, name: str, frames: np.ndarray
+    ) -> tuple[np.ndarray, list[QuarantinedFrame]]:
+        """(keep mask, quarantined) for the frames inside a segment whose label is not UTF-8."""
+        keep = np.ones(len(frames), dtype=bool)
+        block = self.label_blocks().get(name) if (self.root / LABEL_FILE).is_file() else None
+        quarantine = []
+        for seg in block.undecodable if block else []:
+            inside = keep & (frames >= seg.start) & (frames <= seg.end)
+            detail = f"label {ascii(seg.label)} holds bytes that are not UTF-8"
+            quarantine += [
+                QuarantinedFrame(LABEL_FILE, "undecodable_label", detail, seg.line, int(f))
+                for f in frames[inside].tolist()
+            ]
+            keep &= ~inside
+        return keep, quarantine
 
     def _labels(self, name: str, frames: np.ndarray) -> tuple[list[str | None], Counter]:
         if not (self.root / LABEL_FILE).is_file():
@@ -224,7 +281,7 @@ class UTKinectReader(DatasetReader):
         notes["nan_segments"] += block.nan_segments
         return labels, notes
 
-    def _image_paths(self, name: str, frames: np.ndarray, notes: Counter):
+    def _image_paths(self, name: str, frames: np.ndarray) -> tuple[list, list]:
         rgb, dep = list_names(self.root / "RGB" / name), list_names(self.root / "depth" / name)
         colour = [
             f"RGB/{name}/colorImg{n}.jpg" if f"colorImg{n}.jpg" in rgb else None
@@ -234,9 +291,7 @@ class UTKinectReader(DatasetReader):
             f"depth/{name}/depthImg{n}.xml" if f"depthImg{n}.xml" in dep else None
             for n in frames.tolist()
         ]
-        notes["missing_colour"] += colour.count(None)
-        notes["missing_depth"] += depth.count(None)
-        return colour, depth, colour.count(None) + depth.count(None)
+        return colour, depth
 
     def load_colour(self, relative_path: str) -> np.ndarray:
         return load_colour_image(self.path(relative_path), relative_path)
@@ -250,13 +305,19 @@ class UTKinectReader(DatasetReader):
         return (raw.astype(np.float64) * self.depth_scale_to_m).astype(np.float32)
 
 
+def _quarantine_order(q: QuarantinedFrame, joints: str) -> tuple:
+    # The joints file's lines in order, then frames refused for their label, then images.
+    group = 0 if q.file == joints else 1 if q.file == LABEL_FILE else 2
+    return (group, q.line or 0, q.frame or 0)
+
+
 def _first_int(line: str) -> int | None:
-    # The frame number of a quarantined line, when it has one, for the report.
+    # The frame number of a quarantined line, when it has a sane one, for the report.
     try:
         value = float(line.split()[0])
     except (IndexError, ValueError):
         return None
-    return int(value) if value.is_integer() else None
+    return int(value) if value.is_integer() and 0 <= value < MAX_FRAME_NUMBER else None
 
 
 class UTKinectWriter:

@@ -16,6 +16,9 @@ import numpy as np
 
 from loaders.sequence import DatasetFormatError
 
+# What ``bytes.decode(errors="replace")`` puts where a byte is not UTF-8.
+UNDECODABLE = "\ufffd"
+
 
 @dataclass(frozen=True)
 class Segment:
@@ -35,6 +38,8 @@ class LabelBlock:
     line: int
     segments: list[Segment] = field(default_factory=list)
     nan_segments: int = 0
+    # Segments whose label is not UTF-8 text: their frames are quarantined, never relabelled.
+    undecodable: list[Segment] = field(default_factory=list)
 
 
 def parse_action_labels(text: str, shown: str) -> dict[str, LabelBlock]:
@@ -42,7 +47,9 @@ def parse_action_labels(text: str, shown: str) -> dict[str, LabelBlock]:
 
     Whitespace is free (two spaces after the colon, trailing spaces, blank lines), a
     leading UTF-8 byte-order mark is skipped, and a ``NaN`` start or end drops the
-    segment and is counted in ``nan_segments``.
+    segment and is counted in ``nan_segments``. ``text`` is decoded with replacement
+    characters: a segment whose label holds one goes to ``undecodable`` (it would be a
+    new class otherwise), and a sequence name holding one is a DatasetFormatError.
     """
     blocks: dict[str, LabelBlock] = {}
     block: LabelBlock | None = None
@@ -57,6 +64,10 @@ def parse_action_labels(text: str, shown: str) -> dict[str, LabelBlock]:
                 )
             if line in blocks:
                 raise DatasetFormatError(shown, f"second block for sequence {line!r}", number)
+            if UNDECODABLE in line:
+                raise DatasetFormatError(
+                    shown, f"sequence name {ascii(line)} holds bytes that are not UTF-8", number
+                )
             block = blocks[line] = LabelBlock(line, number)
             continue
         if block is None:
@@ -78,7 +89,8 @@ def parse_action_labels(text: str, shown: str) -> dict[str, LabelBlock]:
             raise DatasetFormatError(
                 shown, f"start/end must be whole frame numbers with start <= end: {line!r}", number
             )
-        block.segments.append(Segment(label, int(start), int(end), number))
+        segment = Segment(label, int(start), int(end), number)
+        (block.undecodable if UNDECODABLE in label else block.segments).append(segment)
     return blocks
 
 

@@ -30,7 +30,7 @@ from hmpo.camera import (
     optical_to_kinect,
 )
 from hmpo.skeletons import KINECT_V2
-from loaders.base import DatasetReader, register_reader
+from loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
 from loaders.formats.common import (
     atomic_write_bytes,
     cell_strings,
@@ -45,6 +45,7 @@ from loaders.formats.common import (
     read_cameras,
     write_cameras,
 )
+from loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
 from loaders.formats.watchnpatch_body import build_body, read_body_file
 from loaders.sequence import NOT_TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
 
@@ -68,13 +69,18 @@ class WatchNPatchReader(DatasetReader):
     - ``scenes``: scene folders to read instead of discovering them.
     - ``strict_labels`` (default True): a ``gnd.mat`` for a sequence folder that
       does not exist is a DatasetFormatError; False ignores it.
+    - ``max_distance_m``, ``verify_images``: see :class:`~loaders.base.DatasetReader`.
 
     Per frame the tracked body is taken; with several, the one whose tracked
     joints are nearest (mean distance) the previous kept frame's body, or the
     lowest slot on a first frame (counted as ``multiple_bodies``, first one in
     ``multiple_bodies_first_frame``). Frames without a tracked body are
-    quarantined (``no_tracked_body``). A joint that is all zeros or not finite is
-    NaN / NOT_TRACKED; others keep the file's position and ``trackingState``.
+    quarantined (``no_tracked_body``), as are frames with an infinite coordinate or a
+    joint farther than ``max_distance_m`` (``impossible_coordinates``) and frames whose
+    image fails its check (:mod:`loaders.formats.image_checks`). A joint that is all
+    zeros or NaN is NaN / NOT_TRACKED; others keep the file's position and
+    ``trackingState``. A sequence without ``gnd.mat`` is unlabelled, and one warning
+    (:meth:`dataset_warnings`) counts such sequences.
     Skeletons are Kinect camera space after the axis change, taken as the colour
     optical frame: no depth-to-colour offset is added, so a joint projected with
     the colour intrinsics lands on the person (``depth_to_colour`` is exposed for
@@ -83,6 +89,8 @@ class WatchNPatchReader(DatasetReader):
 
     name = "watchnpatch"
     joint_set = KINECT_V2
+    colour_format, depth_format = "jpeg", "mat_depth"
+    layout = "<scene>/<folder>/body.mat with a <scene>_class folder or <scene>_classname.mat"
 
     def __init__(
         self,
@@ -92,13 +100,15 @@ class WatchNPatchReader(DatasetReader):
         x_right: bool = True,
         scenes: Iterable[str] | None = None,
         strict_labels: bool = True,
+        max_distance_m: float = MAX_DISTANCE_M,
+        verify_images: bool = False,
     ) -> None:
-        super().__init__(root)
-        self.fps = float(fps)
-        self.depth_scale_to_m = float(depth_scale_to_m)
-        self.x_right = x_right
-        self.strict_labels = strict_labels
-        self._scenes = sorted(scenes) if scenes is not None else None
+        super().__init__(root, max_distance_m, verify_images)
+        self.fps = positive("fps", fps)
+        self.depth_scale_to_m = positive("depth_scale_to_m", depth_scale_to_m)
+        self.x_right = boolean("x_right", x_right)
+        self.strict_labels = boolean("strict_labels", strict_labels)
+        self._scenes = _scene_list(scenes)
         self._depth_to_colour = KINECT_V2_DEPTH_TO_COLOUR
         self._colour, self._depth = read_cameras(self.root, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH)
         self._classnames: dict[str, list[str]] = {}
@@ -173,6 +183,33 @@ class WatchNPatchReader(DatasetReader):
                     )
         self._labels_checked = True
 
+    def _label_file(self, scene: str, folder: str) -> str | None:
+        class_dir = self._companion(scene, "_class")
+        return None if class_dir is None else f"{class_dir}/{folder}/gnd.mat"
+
+    def dataset_warnings(self) -> list[dict]:
+        """Sequences without a ``gnd.mat`` (all their frames unlabelled), as one warning."""
+        unlabelled = []
+        for name in self.sequence_names():
+            rel = self._label_file(*name.split("/", 1))
+            if rel is None or not self.path(rel).is_file():
+                unlabelled.append(name)
+        if not unlabelled:
+            return []
+        shown = ", ".join(unlabelled[:5]) + (
+            f" and {len(unlabelled) - 5} more" if len(unlabelled) > 5 else ""
+        )
+        return [
+            {
+                "file": "gnd.mat",
+                "reason": "missing_label_files",
+                "count": len(unlabelled),
+                "sequences": unlabelled,
+                "message": f"no gnd.mat for {len(unlabelled)} sequence(s), all their frames "
+                f"unlabelled: {shown}",
+            }
+        ]
+
     def read_sequence(self, name: str) -> Sequence:
         scene, _, folder = name.partition("/")
         if scene not in self.scenes() or not folder or not (self.root / scene / folder).is_dir():
@@ -180,6 +217,8 @@ class WatchNPatchReader(DatasetReader):
         self._check_labels()
         rel = f"{scene}/{folder}/body.mat"
         body = read_body_file(self.path(rel), rel, KINECT_V2.n_joints)
+        if body.tracked.size == 0:
+            raise DatasetFormatError(rel, "'body' holds no frame")
         notes: Counter = Counter()
         chosen = _choose_bodies(body.tracked, body.states, body.camera, notes)
         kept = np.flatnonzero(chosen >= 0)
@@ -192,18 +231,36 @@ class WatchNPatchReader(DatasetReader):
             )
             for f in np.flatnonzero(chosen < 0)
         ]
-        xyz = body.camera[kept, chosen[kept]]
+        raw = body.camera[kept, chosen[kept]]
+        missing, impossible = joint_states(raw, raw, self.max_distance_m)
+        for k in np.flatnonzero(impossible.any(axis=1)).tolist():
+            detail = coordinate_detail(
+                raw[k], raw[k], impossible[k], KINECT_V2.joints, self.max_distance_m
+            )
+            quarantine.append(
+                QuarantinedFrame(rel, "impossible_coordinates", detail, frame=int(kept[k]) + 1)
+            )
+        good = ~impossible.any(axis=1)
+        kept, raw, missing = kept[good], raw[good], missing[good]
+        frames = kept.astype(np.int64) + 1
+        colour, depth = self._image_paths(scene, folder, frames, len(chosen), notes)
+        good, bad_images = screen_images(self, colour, depth, frames)
+        quarantine += bad_images
+        kept, raw, missing, frames = kept[good], raw[good], missing[good], frames[good]
+        colour = [p for p, g in zip(colour, good, strict=True) if g]
+        depth = [p for p, g in zip(depth, good, strict=True) if g]
         states = body.states[kept, chosen[kept]]
-        missing = ~np.isfinite(xyz).all(axis=2) | (xyz == 0).all(axis=2)
         invalid = ~np.isin(states, (0, 1, 2))
         notes["bad_tracking_states"] += int(np.count_nonzero(invalid & ~missing))
-        skeleton = kinect_to_optical(xyz, self.x_right)
+        skeleton = kinect_to_optical(raw, self.x_right)
         skeleton[missing] = np.nan
         tracking = np.where(missing | invalid, NOT_TRACKED, states).astype(np.int8)
         notes["missing_joints"] += int(missing.sum())
-        frames = kept.astype(np.int64) + 1
         labels = self._labels(scene, folder, frames, len(chosen), notes)
-        colour, depth, n_missing = self._image_paths(scene, folder, frames, len(chosen), notes)
+        notes["missing_colour"] += colour.count(None)
+        notes["missing_depth"] += depth.count(None)
+        n_missing = colour.count(None) + depth.count(None)
+        quarantine.sort(key=lambda q: q.frame or 0)
         return Sequence(
             dataset=self.name,
             name=name,
@@ -223,9 +280,8 @@ class WatchNPatchReader(DatasetReader):
     def _labels(
         self, scene: str, folder: str, frames: np.ndarray, n_rows: int, notes: Counter
     ) -> list[str | None]:
-        class_dir = self._companion(scene, "_class")
-        rel = f"{class_dir}/{folder}/gnd.mat"
-        if class_dir is None or not self.path(rel).is_file():
+        rel = self._label_file(scene, folder)
+        if rel is None or not self.path(rel).is_file():
             notes["no_label_file"] += 1
             return [None] * len(frames)
         gnd = np.asarray(mat_variable(load_mat(self.path(rel), rel), "gnd", rel), dtype=np.float64)
@@ -264,9 +320,7 @@ class WatchNPatchReader(DatasetReader):
         depth = [
             f"{base}/depth/{f:04d}.mat" if f"{f:04d}.mat" in dep else None for f in frames.tolist()
         ]
-        notes["missing_colour"] += colour.count(None)
-        notes["missing_depth"] += depth.count(None)
-        return colour, depth, colour.count(None) + depth.count(None)
+        return colour, depth
 
     def load_colour(self, relative_path: str) -> np.ndarray:
         return load_colour_image(self.path(relative_path), relative_path)
@@ -279,6 +333,13 @@ class WatchNPatchReader(DatasetReader):
                 relative_path, f"'depth' is not a 2-D numeric array ({depth.dtype} {depth.shape})"
             )
         return (depth.astype(np.float64) * self.depth_scale_to_m).astype(np.float32)
+
+
+def _scene_list(scenes: Iterable[str] | None) -> list[str] | None:
+    listed = None if scenes is None or isinstance(scenes, str) else list(scenes)
+    if scenes is not None and not (listed and all(isinstance(x, str) and x for x in listed)):
+        raise ValueError(f"reader parameter scenes must be a list of folder names, got {scenes!r}")
+    return sorted(listed) if listed is not None else None
 
 
 @register_reader("demo")
