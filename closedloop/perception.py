@@ -93,10 +93,13 @@ class HeadCamera:
         pad = np.array([t + d < self.times[0] - self.tolerance for d in deltas])
         q_plan = executed.at(t + deltas)[0]
         q_full = [self.robot_q(q) for q in q_plan]
-        crops = ds.crop_for_frame(frames[-1])
+        if ds.crop_anchor == "frame":
+            crops = [ds.crop_for_frame(f) for f in frames]
+        else:
+            crops = [ds.crop_for_frame(frames[-1])] * len(frames)
         images: dict[str, list[np.ndarray]] = {c: [] for c in channels}
-        for f, q in zip(frames, q_full, strict=True):
-            view = ds.render_view(f, q, crops, channels=channels) if channels else {}
+        for f, q, crop in zip(frames, q_full, crops, strict=True):
+            view = ds.render_view(f, q, crop, channels=channels) if channels else {}
             for c in channels:
                 images[c].append(view[c])
         skeleton = ds.index.skeleton[frames].copy()

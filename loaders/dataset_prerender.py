@@ -44,6 +44,7 @@ def image_params(dataset: OcclusionDataset) -> dict:
         "crop": dataset.crop,
         "crop_margin": dataset.crop_margin,
         "crop_min_side": dataset.crop_min_side,
+        "crop_anchor": dataset.crop_anchor,
         "delta_timestamps": [round(float(d), 9) for d in dataset.delta_timestamps],
         "detail": dataset.detail,
         "camera_stream": dataset.camera_stream,
@@ -86,11 +87,11 @@ class _Writer:
         ds = self.dataset
         row = int(self.rows[i])
         window, _ = ds.window(row)
-        crops = ds.crop_for(row)
+        crops = dict(zip(window.tolist(), ds.window_crops(row), strict=True))
         (self.folder / f"{row:07d}").mkdir(parents=True, exist_ok=True)
         written = 0
-        for frame_row in dict.fromkeys(window.tolist()):
-            for channel, image in ds.render(frame_row, crops).items():
+        for frame_row, crop in crops.items():
+            for channel, image in ds.render(frame_row, crop).items():
                 ext = _ext(channel, self.colour_format)
                 path = _file(self.folder, row, frame_row, channel, ext)
                 path.write_bytes(_encode(channel, image, ext, self.jpeg_quality))

@@ -32,6 +32,9 @@ class DataConfig:
     horizons: tuple[float, ...] = HORIZONS
     seed: int = 0
     num_workers: int = 0
+    # "sample": every history frame in the current frame's crop; "frame": each in its own
+    # (loaders.dataset.OcclusionDataset, crop_anchor).
+    crop_anchor: str = "sample"
 
 
 @dataclass

@@ -16,6 +16,7 @@ any of them recomputes. Files are written atomically and read with
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import time
@@ -40,7 +41,7 @@ from models.network import ImageEncoder
 from models.pretrain import check_disjoint, load_pretrained
 
 # Part of the cache key: a store written with other META_KEYS is not read back.
-STORE_VERSION = 2
+STORE_VERSION = 3
 META_KEYS = (
     "skeleton",
     "skeleton_visible",
@@ -63,6 +64,11 @@ def available_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def _single_frames(data):
+    """``data`` with one history frame: every sample is one manifest row in its own crop."""
+    return dataclasses.replace(data, history=1)
 
 
 def encoder_digest(encoder: ImageEncoder) -> str:
@@ -161,6 +167,41 @@ class SampleStore:
     def _build(source, config, encoders, meta_path, paths, device, log) -> None:
         channels = tuple(encoders) + ("skeleton",)
         ds = make_dataset(source, "all", 0, channels, config.data)
+        per_frame = bool(encoders) and getattr(ds, "crop_anchor", None) == "frame"
+        if per_frame:
+            # Each frame has one crop in every sample that holds it: encode every manifest
+            # row once, then gather each sample's window (4x fewer renders and encodes).
+            ds = make_dataset(source, "all", 0, ("skeleton",), config.data)
+        meta: dict[str, list[torch.Tensor]] = {k: [] for k in META_KEYS}
+        feats: dict[str, list[torch.Tensor]] = {c: [] for c in encoders}
+        for enc in encoders.values():
+            enc.to(device).eval()
+        what = ", ".join(encoders) or "no image channel"
+        log(f"features: {dataset_name(source)}: {len(ds)} samples, {what}")
+        if per_frame:
+            SampleStore._collect_meta(ds, meta, config)
+            frames = make_dataset(source, "all", 0, tuple(encoders), _single_frames(config.data))
+            SampleStore._encode(frames, encoders, device, None, feats, log, config)
+            windows = np.stack([ds.window(int(r))[0] for r in ds.rows])
+            position = np.searchsorted(frames.rows, windows)
+            if not np.array_equal(frames.rows[position], windows):
+                raise RuntimeError(f"{source}: a history frame is not a row of the product")
+            gather = torch.from_numpy(position)
+            feats = {c: [torch.cat(chunks)[:, 0][gather]] for c, chunks in feats.items()}
+        else:
+            SampleStore._encode(ds, encoders, device, meta, feats, log, config)
+        SampleStore._write(ds, source, meta, feats, meta_path, paths)
+
+    @staticmethod
+    def _collect_meta(ds, meta, config) -> None:
+        loader = DataLoader(ds, batch_size=256, shuffle=False, num_workers=0, collate_fn=collate)
+        for batch in loader:
+            for k in META_KEYS:
+                meta[k].append(batch[k])
+
+    @staticmethod
+    def _encode(ds, encoders, device, meta, feats, log, config) -> None:
+        """Encode every sample of ``ds`` (``meta``: also keep its non-image fields)."""
         loader = DataLoader(
             ds,
             batch_size=config.backbone.extract_batch_size,
@@ -168,13 +209,7 @@ class SampleStore:
             num_workers=config.data.num_workers,
             collate_fn=collate,
         )
-        meta: dict[str, list[torch.Tensor]] = {k: [] for k in META_KEYS}
-        feats: dict[str, list[torch.Tensor]] = {c: [] for c in encoders}
-        for enc in encoders.values():
-            enc.to(device).eval()
         start = time.perf_counter()
-        what = ", ".join(encoders) or "no image channel"
-        log(f"features: {dataset_name(source)}: {len(ds)} samples, {what}")
         threads = torch.get_num_threads()
         if config.data.num_workers > 0:
             # The workers render on the other cores; more encoder threads than free cores
@@ -187,14 +222,13 @@ class SampleStore:
             )
         finally:
             torch.set_num_threads(threads)
-        SampleStore._write(ds, source, meta, feats, meta_path, paths)
 
     @staticmethod
     def _encode_all(loader, encoders, device, meta, feats, log, n, start, config) -> None:
         done = 0
         with torch.no_grad():
             for batch in loader:
-                for k in META_KEYS:
+                for k in META_KEYS if meta is not None else ():
                     meta[k].append(batch[k])
                 for c, enc in encoders.items():
                     feats[c].append(enc(batch[c].to(device)).cpu())

@@ -69,7 +69,12 @@ class ImageEncoder(nn.Module):
         """(B, H, c, S, S) -> (B, H, F)."""
         b, h = frames.shape[:2]
         flat = frames.reshape(b * h, *frames.shape[2:]).float()
-        return self.backbone(self.preprocess(flat)).view(b, h, -1)
+        x = self.preprocess(flat)
+        if not torch.is_grad_enabled():
+            # Channels-last input takes oneDNN's faster convolutions (1.5-2x on this CPU);
+            # inference only: its backward aborted the process in torch 2.13 on CPU.
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.backbone(x).view(b, h, -1)
 
 
 class PerHorizonLinear(nn.Module):
@@ -192,8 +197,7 @@ class HMPONet(nn.Module):
             skel = batch["skeleton"].float()
             parts.append(skel.flatten(2))
         if self.uses_crop_window:
-            h = parts[0].shape[1]
-            parts.append(batch["crop_window"].float()[:, None].expand(-1, h, -1))
+            parts.append(batch["crop_window"].float())  # (B, H, 3): one window per frame
         x = torch.cat(parts, dim=-1)
         pad = batch.get("history_pad")
         if pad is not None:

@@ -134,7 +134,7 @@ class SyntheticOcclusionDataset(Dataset):
             sample["skeleton_visible"] = torch.from_numpy(visible)
         sample["history_pad"] = torch.zeros(h, dtype=torch.bool)
         # The synthetic images show the whole (synthetic) view: the window is the frame.
-        sample["crop_window"] = torch.tensor([0.5, 0.5, 1.0])
+        sample["crop_window"] = torch.tensor([[0.5, 0.5, 1.0]] * h)
         sample["future_joints"] = torch.from_numpy(future.astype(np.float32))
         sample["future_joints_valid"] = torch.ones(
             len(self.horizons), self.n_joints, dtype=torch.bool

@@ -55,6 +55,33 @@ def test_feature_cache_matches_the_dataset(manifests, tmp_path):
     assert torch.equal(again.features["colour"], store.features["colour"])
 
 
+def test_per_frame_crops_encode_each_row_once_and_match_the_dataset(manifests, tmp_path):
+    config = load_config("tiny", {"data.history": 3, "data.crop_anchor": "frame"})
+    encoders = {c: build_encoder(config, c) for c in ("colour", "depth")}
+    log: list[str] = []
+    store = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", log.append)
+    from loaders.dataset import OcclusionDataset
+
+    ds = OcclusionDataset(
+        manifests, split="all", history=3, crop=config.data.crop, crop_anchor="frame"
+    )
+    assert len(store) == len(ds)
+    assert store.features["colour"].shape == (len(ds), 3, config.backbone.features)
+    for i in (0, len(ds) // 2 + 1, len(ds) - 1):  # a padded window, a full one, the last
+        sample = ds[i]
+        assert torch.equal(store.meta["crop_window"][i], sample["crop_window"])
+        with torch.no_grad():
+            expected = encoders["depth"](sample["depth"][None])[0]
+        torch.testing.assert_close(
+            store.features["depth"][i].float(), expected, atol=1e-2, rtol=1e-2
+        )
+    # Each history frame has its own window: the person moves, so do the windows.
+    windows = store.meta["crop_window"]
+    assert not torch.equal(windows[:, 0], windows[:, -1])
+    same = OcclusionDataset(manifests, split="all", history=3, crop=config.data.crop)
+    assert torch.equal(same[5]["crop_window"][0], same[5]["crop_window"][-1])
+
+
 def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
     config = load_config(
         "tiny",
@@ -87,3 +114,15 @@ def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
     assert len(hmpo["occlusion_auc_by_horizon"]) == len(config.data.horizons)
     assert len(hmpo["blanked"]["drop_cm_by_horizon"]) == len(config.data.horizons)
     assert "joints_2d" in (tmp_path / "eval" / "table_probe.md").read_text()
+
+
+def test_the_same_product_in_another_clone_keeps_its_caches(tmp_path):
+    from models.data import source_digest
+
+    info = {"dataset": "demo", "sequences": [{"name": "a", "frames": 3}], "root": "/x/data"}
+    for name, root in (("one", "/x/data"), ("two", "/elsewhere/data")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "info.json").write_text(json.dumps(dict(info, root=root)))
+    assert source_digest(str(tmp_path / "one")) == source_digest(str(tmp_path / "two"))
+    (tmp_path / "two" / "info.json").write_text(json.dumps(dict(info, sequences=[])))
+    assert source_digest(str(tmp_path / "one")) != source_digest(str(tmp_path / "two"))
