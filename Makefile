@@ -27,23 +27,37 @@ PRETRAIN_EPOCHS ?= 6
 PRETRAIN_OUT ?= models/weights/demo_encoders.pt
 
 PY := $(VENV)/bin/python
+# The folders that pyproject.toml maps into the one import name `hmpo` (hmpo.pipeline, ...).
+PACKAGE_DIRS := pipeline manifests renderers loaders models planner closedloop
 HMPO := $(VENV)/bin/hmpo
 STAMP := $(VENV)/.hmpo-installed
 
 .PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval pretrain clean
 
+# After the install, numba's on-disk caches are dropped: they name the modules they were
+# compiled in and are rebuilt on first use, so a renamed module never loads a stale one.
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(TORCH)
 	$(PY) -m pip install -q -e ".[dev,ray]"
+	find hmpo $(PACKAGE_DIRS) -path '*/__pycache__/*' -name '*.nb[ic]' -delete
 	touch $@
 
 venv: $(STAMP)
 
+# import-linter finds a package's modules on disk: the view lays the folders out as the
+# wheel does (hmpo/pipeline -> pipeline/, ...), with symlinks, for the layers contract in
+# pyproject.toml (docs/architecture.md).
+IMPORT_VIEW := build/import-view
+
 lint: venv
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	rm -rf $(IMPORT_VIEW) && mkdir -p $(IMPORT_VIEW)/hmpo
+	for f in hmpo/*; do ln -s "$(CURDIR)/$$f" $(IMPORT_VIEW)/hmpo/; done
+	for d in $(PACKAGE_DIRS); do ln -s "$(CURDIR)/$$d" $(IMPORT_VIEW)/hmpo/$$d; done
+	cd $(IMPORT_VIEW) && $(CURDIR)/$(VENV)/bin/lint-imports --no-cache $(CURDIR)/pyproject.toml
 
 format: venv
 	$(VENV)/bin/ruff format .

@@ -41,11 +41,11 @@ if __name__ == "__main__":
 import cv2  # noqa: E402
 import pyarrow as pa  # noqa: E402
 
-from loaders import get_reader  # noqa: E402
-from manifests import load_info, read_manifest, table_bytes  # noqa: E402
-from pipeline.fingerprint import product_digests  # noqa: E402
-from pipeline.runner import run_job  # noqa: E402
-from pipeline.spec import JobSpec  # noqa: E402
+from hmpo.loaders import get_reader  # noqa: E402
+from hmpo.manifests import load_info, read_manifest, table_bytes  # noqa: E402
+from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
+from hmpo.pipeline.runner import run_job  # noqa: E402
+from hmpo.pipeline.spec import JobSpec  # noqa: E402
 
 DEMO_ROOT = Path("data/demo")
 AUGMENTATION_COLUMNS = (
@@ -78,8 +78,8 @@ def _manifest_bytes(out: Path, with_info: bool = True) -> tuple[int, int, int]:
 
 def _png_bytes(root: Path, out: Path, n: int) -> tuple[float, float]:
     """Mean PNG bytes (colour, depth) of ``n`` augmented frames spread over the product."""
-    from renderers import RobotRenderer
-    from renderers.compositing import depth_to_u16
+    from hmpo.renderers import RobotRenderer
+    from hmpo.renderers.compositing import depth_to_u16
 
     info = load_info(out)
     reader = get_reader(info["dataset"], root)

@@ -5,7 +5,7 @@ The same Dataset (every channel: colour, depth, occlusion colour, occlusion dept
 order as training would, through ``DataLoader(batch_size=8, num_workers=w)`` for w = 0, 1, 2:
 
 - ``on_demand``: raw frames decoded and the robot rendered into each crop per sample;
-- ``prerendered``: the same crops written once by :func:`loaders.dataset_prerender.prerender`
+- ``prerendered``: the same crops written once by :func:`hmpo.loaders.dataset_prerender.prerender`
   (colour JPEG q95, depth and occlusion depth 16-bit PNG, occlusion colour PNG), read back.
 
 Throughput counts the samples after each worker's first batch (worker start-up and the
@@ -56,14 +56,14 @@ TMP_DEMO = {"n_sequences": 4, "seconds": 15.0, "fps": 5.0, "scale": 0.25, "seed"
 def _product(tmp: Path) -> tuple[Path, Path, str]:
     """(raw root, manifest folder, description) of the dataset the benchmark reads."""
     from hmpo.demo.build import build_demo_dataset
-    from pipeline.runner import run_job
-    from pipeline.spec import JobSpec
+    from hmpo.pipeline.runner import run_job
+    from hmpo.pipeline.spec import JobSpec
 
     if (DEMO_ROOT / "hmpo_demo.json").is_file() and (DEMO_MANIFESTS / "info.json").is_file():
         return DEMO_ROOT.resolve(), DEMO_MANIFESTS.resolve(), "data/demo (its manifests)"
     sequences = None
     if (DEMO_ROOT / "hmpo_demo.json").is_file():
-        from loaders import get_reader
+        from hmpo.loaders import get_reader
 
         root = DEMO_ROOT.resolve()
         sequences = get_reader("demo", root).sequence_names()[:AUGMENT_SEQUENCES]
@@ -116,8 +116,8 @@ def run() -> dict:
     """Measure both modes at every worker count; returns the figures (see module doc)."""
     import torch
 
-    from loaders.dataset import OcclusionDataset
-    from loaders.dataset_prerender import prerender
+    from hmpo.loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset_prerender import prerender
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

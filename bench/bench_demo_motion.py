@@ -2,7 +2,7 @@
 
 ``run()`` uses the demo dataset at ``data/demo`` when it is a complete build with the
 builder's defaults, otherwise builds it there first (``dataset_source`` says which), reads
-it through the ``demo`` reader and reports :func:`loaders.motion.motion_statistics`:
+it through the ``demo`` reader and reports :func:`hmpo.loaders.motion.motion_statistics`:
 ``zero_velocity_cm_by_horizon`` (0.5-3 s), ``joint_speed_median`` / ``_p90``,
 ``root_speed_median`` / ``_p90`` and ``moving_share``. ``reference`` holds the real
 recordings' figures (``hmpo.reference.REAL_MOTION``) and ``comparison`` each figure's
@@ -25,9 +25,9 @@ if __name__ == "__main__":
 def run() -> dict:
     """The demo dataset's motion figures, the real recordings' and their ratios."""
     from hmpo.demo.build import DEFAULT_ROOT, MARKER, build_demo_dataset
+    from hmpo.loaders import get_reader
+    from hmpo.loaders.motion import compare_motion, motion_statistics
     from hmpo.reference import REAL_MOTION
-    from loaders import get_reader
-    from loaders.motion import compare_motion, motion_statistics
 
     def marker() -> bytes | None:
         path = DEFAULT_ROOT / MARKER

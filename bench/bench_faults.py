@@ -3,17 +3,17 @@ for real on small copies of UTKinect, Watch-n-Patch and Occlusion MoCap.
 
 The copies are written in the datasets' true on-disk formats by the loader tests' fixture
 builders (``tests/dataset_fixtures.py``: thin wrappers over the production format writers
-``loaders.formats.*Writer``, imported from there, not copied). For each dataset a clean copy
+``hmpo.loaders.formats.*Writer``, imported from there, not copied). For each dataset a clean copy
 is built and augmented once; that finished product is the reference. Each fault kind then:
 
 1. copies the clean raw folder and its finished product (so a rerun over a good product is
    what is tried, the case where a good product used to be deleted);
 2. injects one fault (a file edited, cut, replaced, linked or removed; a signal; a full
    disk by a monkeypatched ``os.fsync`` raising ENOSPC; a damaged checkpoint);
-3. runs the real entry points: ``pipeline.cli.main`` (``hmpo augment``) and
-   ``loaders.inspect.main`` (``hmpo inspect``) in this process, or ``python -m hmpo.cli``
+3. runs the real entry points: ``hmpo.pipeline.cli.main`` (``hmpo augment``) and
+   ``hmpo.loaders.inspect.main`` (``hmpo inspect``) in this process, or ``python -m hmpo.cli``
    in a session of its own for the kinds that signal the parent
-   (``start_new_session=True``; its leftovers counted with :mod:`pipeline.orphans`);
+   (``start_new_session=True``; its leftovers counted with :mod:`hmpo.pipeline.orphans`);
 4. measures:
 
    - ``good_frames_lost``: frames that are good in the faulty copy (every frame of the
@@ -70,9 +70,9 @@ if str(REPO / "tests") not in sys.path:
 
 from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch  # noqa: E402
 
-from loaders.inspect import main as inspect_main  # noqa: E402
-from manifests import ManifestError, load_info, read_manifest, write_info  # noqa: E402
-from manifests.layout import (  # noqa: E402
+from hmpo.loaders.inspect import main as inspect_main  # noqa: E402
+from hmpo.manifests import ManifestError, load_info, read_manifest, write_info  # noqa: E402
+from hmpo.manifests.layout import (  # noqa: E402
     FAILURES_FILE,
     LOCK_FILE,
     PREVIOUS_INFO_FILE,
@@ -80,10 +80,10 @@ from manifests.layout import (  # noqa: E402
     sequence_name,
     sidecar_path,
 )
-from pipeline.cli import main as augment_main  # noqa: E402
-from pipeline.fingerprint import product_digests  # noqa: E402
-from pipeline.folds import assign_folds  # noqa: E402
-from pipeline.orphans import children, wait_for_session_end  # noqa: E402
+from hmpo.pipeline.cli import main as augment_main  # noqa: E402
+from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
+from hmpo.pipeline.folds import assign_folds  # noqa: E402
+from hmpo.pipeline.orphans import children, wait_for_session_end  # noqa: E402
 
 STAGES = ("index", "robot", "occlusion", "folds")
 # The columns of an original row that a fault elsewhere must not change.
@@ -464,7 +464,7 @@ def _all_failed(case: Case) -> None:
 
 @kind("empty_product_info", "utkinect", "1", "info.json listing no sequence (as older runs wrote)")
 def _empty_product(case: Case) -> None:
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
     write_info(case.out, {**load_info(case.out), "sequences": []})
     try:
@@ -661,8 +661,8 @@ def _shortened(case: Case) -> None:
 def _relative_root(case: Case) -> None:
     import cv2
 
-    from loaders import get_reader
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders import get_reader
+    from hmpo.loaders.dataset import OcclusionDataset
 
     job, elsewhere = case.work / "job", case.work / "elsewhere"
     job.mkdir()
@@ -851,7 +851,13 @@ def _locked(case: Case) -> None:
 def _checkpoint(case: Case, damage: Callable[[Path, bytes], None], problem: str) -> None:
     import torch
 
-    from models.checkpoint import CHECKPOINT, PREVIOUS, load_checkpoint, save_checkpoint, sha_path
+    from hmpo.models.checkpoint import (
+        CHECKPOINT,
+        PREVIOUS,
+        load_checkpoint,
+        save_checkpoint,
+        sha_path,
+    )
 
     case.frames_checked = False
     run = case.work / "run"
@@ -915,8 +921,8 @@ def _ckpt_flip(case: Case) -> None:
 def _train_resume(case: Case) -> None:
     import torch
 
-    from models.checkpoint import CHECKPOINT, load_checkpoint
-    from models.cli import train_main
+    from hmpo.models.checkpoint import CHECKPOINT, load_checkpoint
+    from hmpo.models.cli import train_main
 
     case.frames_checked = False
     argv = ["--manifests", "synthetic:40", "--config", "tiny", "--variant", "hmpo", "--fold", "0",

@@ -23,7 +23,7 @@ if __name__ == "__main__":
 def run(n_sequences: int = 10, seconds: float = 60.0, workers: int = 2) -> dict:
     """Build the demo dataset once into a temporary folder; time, size and frame count."""
     from hmpo.demo.build import build_demo_dataset, dataset_bytes
-    from loaders import get_reader
+    from hmpo.loaders import get_reader
 
     with tempfile.TemporaryDirectory(prefix="hmpo-bench-demo-") as tmp:
         root = Path(tmp) / "demo"

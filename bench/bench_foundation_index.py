@@ -22,11 +22,11 @@ import numpy as np
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from hmpo.loaders.formats.utkinect import UTKinectReader, UTKinectWriter, joints_file  # noqa: E402
+from hmpo.loaders.formats.watchnpatch import WatchNPatchReader, WatchNPatchWriter  # noqa: E402
+from hmpo.loaders.formats.watchnpatch_body import read_body_scipy  # noqa: E402
+from hmpo.loaders.sequence import TRACKED, Sequence  # noqa: E402
 from hmpo.skeletons import KINECT_V1, KINECT_V2  # noqa: E402
-from loaders.formats.utkinect import UTKinectReader, UTKinectWriter, joints_file  # noqa: E402
-from loaders.formats.watchnpatch import WatchNPatchReader, WatchNPatchWriter  # noqa: E402
-from loaders.formats.watchnpatch_body import read_body_scipy  # noqa: E402
-from loaders.sequence import TRACKED, Sequence  # noqa: E402
 
 ACTIONS = [
     "walk",

@@ -11,7 +11,7 @@ pass close to the gripper's straight-line path.
 * the occlusion-aware planner and the paper's baseline (same code, ``PlannerConfig.baseline``)
   run closed loop: a plan at t=0, then a replan every 0.5 s against the person's
   constant-velocity prediction (6 points over 3 s), executed motion certified densely
-  against the TRUE person (planner.checks);
+  against the TRUE person (hmpo.planner.checks);
 * straight-line joint interpolation over the same duration (its collision rate);
 * pybullet-planning's BiRRT (bench-only dependency) with the same box/capsule geometry, which
   plans ONCE against a static snapshot of the person at t=0 (it has no notion of time), then
@@ -41,7 +41,7 @@ SEED = 0
 
 
 def _walker(index: int):
-    from planner.scenes import synthetic_walker
+    from hmpo.planner.scenes import synthetic_walker
 
     rng = np.random.default_rng([SEED, index, 7])
     length = rng.uniform(1.5, 3.0)
@@ -62,7 +62,7 @@ def _demo_windows(root: Path, seconds: float = 12.0):
     """
     try:
         from hmpo.demo.build import build_demo_dataset
-        from loaders import get_reader
+        from hmpo.loaders import get_reader
     except ImportError:
         return None
     build_demo_dataset(root, n_sequences=4, seconds=60.0, fps=5.0, seed=SEED, progress=False)
@@ -84,8 +84,8 @@ def _peer(scene, model, planner, cfg, seed: int, max_time: float = 5.0):
     """BiRRT from pybullet-planning on the same geometry, static snapshot of the person at t=0."""
     from pybullet_planning.motion_planners.rrt_connect import birrt
 
-    from planner.geometry import box_box_overlap, segment_box_distance
-    from planner.trajectory import Trajectory
+    from hmpo.planner.geometry import box_box_overlap, segment_box_distance
+    from hmpo.planner.trajectory import Trajectory
 
     # Same clearance as the planner's costs on the scene boxes; the robot's own body boxes
     # raw (the fixed start/goal may sit within the planner's soft body margin).
@@ -157,18 +157,18 @@ def run(
 
     ``human``: ``"demo"`` (windows of the embedded demo dataset's skeletons, in the head
     camera frame, built once into runs/bench/demo_data; falls back to the walker if the demo
-    builder is missing) or ``"walker"`` (planner.scenes.synthetic_walker). ``gap``: range of
+    builder is missing) or ``"walker"`` (hmpo.planner.scenes.synthetic_walker). ``gap``: range of
     the horizontal distance (m) between the person's pelvis and the straight-line gripper
     point at the moment they pass it (``SceneParams.human_gap``).
     """
+    from hmpo.planner.checks import check_trajectory
+    from hmpo.planner.config import PlannerConfig
+    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.optimizer import Planner
+    from hmpo.planner.scenes import SceneParams, make_scene, occlusion_scene
+    from hmpo.planner.simulate import gripper_position, run_episode
+    from hmpo.planner.trajectory import Trajectory, straight_line
     from hmpo.robot import load_fetch
-    from planner.checks import check_trajectory
-    from planner.config import PlannerConfig
-    from planner.kinematics import ArmModel
-    from planner.optimizer import Planner
-    from planner.scenes import SceneParams, make_scene, occlusion_scene
-    from planner.simulate import gripper_position, run_episode
-    from planner.trajectory import Trajectory, straight_line
 
     try:
         affinity = os.sched_getaffinity(0)
@@ -309,7 +309,7 @@ def run(
             "human": (
                 "demo dataset windows (camera frame), placed near the path"
                 if demo is not None
-                else "synthetic walker (planner.scenes.synthetic_walker), placed near the path"
+                else "synthetic walker (hmpo.planner.scenes.synthetic_walker), placed near the path"
             ),
             "predictor": "constant velocity (HumanMotion.constant_velocity_prediction)",
             "cores": 1,
@@ -329,7 +329,7 @@ def run(
 
 
 def _plots(model, scenes, rows, cfg, base_cfg, occlusion_scene, run_episode) -> list[str]:
-    from planner.plots import joint_view, occlusion_view, top_view
+    from hmpo.planner.plots import joint_view, occlusion_view, top_view
 
     # The successful scene where the person came closest: the most telling avoidance.
     ok = [i for i, r in enumerate(rows) if r["success"]] or list(range(len(rows)))

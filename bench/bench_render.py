@@ -63,7 +63,7 @@ def _timed(fn, *args, **kwargs) -> float:
 
 
 def _encode(out) -> list[bytes]:
-    from renderers import depth_to_u16
+    from hmpo.renderers import depth_to_u16
 
     def png(image) -> bytes:
         return cv2.imencode(".png", image)[1].tobytes()
@@ -98,8 +98,8 @@ def rss():
 start = rss()
 import numpy as np
 from hmpo.camera import UTKINECT_COLOUR, UTKINECT_DEPTH, KINECT_V1_DEPTH_TO_COLOUR
-import renderers
-from renderers.synthetic import synthetic_colour, synthetic_depth
+from hmpo import renderers
+from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
 imported = rss()
 r = renderers.RobotRenderer().warmup()
 built = rss()
@@ -135,7 +135,7 @@ def _memory() -> dict:
 
 def _crop_rois(robot, configs, colour, depth, offset, size, depth_size, out=None) -> list:
     """(colour Roi, depth Roi) per configuration, centred on the gripper in each stream."""
-    from renderers import Roi
+    from hmpo.renderers import Roi
 
     slot = robot.link_index("gripper_link")
     rois = []
@@ -156,7 +156,7 @@ def _mask_stats(layer, ref) -> tuple[float, np.ndarray]:
 
 def _profile(renderer, q, frame, scene, cc, dc, offset, skeleton) -> dict:
     """Where one render_frame's time goes (best of 5 per stage)."""
-    from renderers import composite, joint_occlusion
+    from hmpo.renderers import composite, joint_occlusion
 
     rasterizer = renderer._ensure()
     best: dict[str, float] = {}
@@ -187,9 +187,9 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
         WATCHNPATCH_COLOUR,
         WATCHNPATCH_DEPTH,
     )
-    from renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
-    from renderers.robot_adapter import default_robot
-    from renderers.synthetic import synthetic_colour, synthetic_depth
+    from hmpo.renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
+    from hmpo.renderers.robot_adapter import default_robot
+    from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
 
     cc, dc = UTKINECT_COLOUR, UTKINECT_DEPTH.scaled(2.0)
     offset = np.asarray(KINECT_V1_DEPTH_TO_COLOUR)

@@ -35,10 +35,10 @@ import torch
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models.config import load_config  # noqa: E402
-from models.losses import hmpo_loss  # noqa: E402
-from models.train import build_encoder, build_model  # noqa: E402
-from models.variants import IMAGE_CHANNELS  # noqa: E402
+from hmpo.models.config import load_config  # noqa: E402
+from hmpo.models.losses import hmpo_loss  # noqa: E402
+from hmpo.models.train import build_encoder, build_model  # noqa: E402
+from hmpo.models.variants import IMAGE_CHANNELS  # noqa: E402
 
 J, C, B = 25, 10, 64
 DEMO_MANIFESTS = Path("data/manifests/demo")
@@ -110,7 +110,7 @@ def run() -> dict:
     figures["extract_samples_per_s"] = fps / (len(IMAGE_CHANNELS) * h)
 
     if (DEMO_MANIFESTS / "info.json").is_file():
-        from models.data import make_dataset
+        from hmpo.models.data import make_dataset
 
         ds = make_dataset(
             str(DEMO_MANIFESTS), "all", 0, IMAGE_CHANNELS + ("skeleton",), config.data

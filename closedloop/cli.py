@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from closedloop.configs import BY_NAME
-from hmpo.cli import key_value
+from hmpo.closedloop.configs import BY_NAME
+from hmpo.command import key_value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from closedloop.run import plan_eval
+    from hmpo.closedloop.run import plan_eval
 
     configs = [c for c in args.configs.split(",") if c] or None
     folds = tuple(int(f) for f in args.folds.split(",") if f) or None

@@ -5,7 +5,7 @@ capsule radius) fed by the baseline predictor (the colour + depth network), agai
 occlusion-aware planner fed by HMPO. The others isolate one change each: the predictor
 under the aware planner, each planner term switched off under HMPO, the paper's tracking +
 EKF comparator and its tuned member (noise, rate decay and blend toward the last pose chosen
-on the training folds of each task's fold, :mod:`models.baselines.tuning`), and the true
+on the training folds of each task's fold, :mod:`hmpo.models.baselines.tuning`), and the true
 future as an upper bound.
 """
 
@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from planner.config import PlannerConfig
+from hmpo.planner.config import PlannerConfig
 
-# Predictor names: a network variant of models.variants, a skeleton baseline, or "oracle".
+# Predictor names: a network variant of hmpo.models.variants, a skeleton baseline, or "oracle".
 NETWORK_PREDICTORS = ("hmpo", "baseline")
 SKELETON_PREDICTORS = ("ekf", "ekf_tuned", "constant_velocity")
 

@@ -10,15 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from closedloop.tasks import BODY_RADIUS, Task, straight_motion
-from pipeline.actions import ActionKinds
-from pipeline.labels import is_occluded
-from planner.checks import check_trajectory, sample_distances
-from planner.human import HumanPrediction
-from planner.kinematics import ArmModel
-from planner.loop import LoopResult
-from planner.simulate import gripper_position
-from renderers import JointState
+from hmpo.closedloop.tasks import BODY_RADIUS, Task, straight_motion
+from hmpo.pipeline.actions import ActionKinds
+from hmpo.pipeline.labels import is_occluded
+from hmpo.planner.checks import check_trajectory, sample_distances
+from hmpo.planner.human import HumanPrediction
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.loop import LoopResult
+from hmpo.planner.simulate import gripper_position
+from hmpo.renderers import JointState
 
 # The gripper has arrived when it stays this close (m) to the goal position.
 GOAL_TOLERANCE = 0.02
@@ -100,7 +100,7 @@ def prediction_errors(
 
 class ActionTargets:
     """The action a frame shows inside the loop: its recorded label, turned into
-    ``occluded`` by the paper's rule (section 4.2, :mod:`pipeline.labels`) on the occlusion
+    ``occluded`` by the paper's rule (section 4.2, :mod:`hmpo.pipeline.labels`) on the occlusion
     the loop's own arm causes; -1 for unlabelled frames."""
 
     def __init__(self, dataset) -> None:

@@ -3,13 +3,13 @@
 :class:`HeadCamera` is the head camera over one task: the dataset's frames with the arm
 drawn where the executed trajectory had it at each frame's time, per-joint occlusion states
 from the renderer (the same probe and parameters as the augmentation's occlusion stage),
-and the predictors' input window built exactly as :class:`loaders.dataset.OcclusionDataset`
+and the predictors' input window built exactly as :class:`hmpo.loaders.dataset.OcclusionDataset`
 builds a sample (same crop, same channels, occluded joints zeroed in the skeleton).
 
 A :class:`Perception` is the loop's ``perceive(t, executed)``: it asks the camera for the
-window, runs one predictor (a trained :class:`~models.network.HMPONet` variant, a skeleton
+window, runs one predictor (a trained :class:`~hmpo.models.network.HMPONet` variant, a skeleton
 baseline such as the EKF, or the oracle) and hands the planner a
-:class:`~planner.human.HumanPrediction` in base_link: the current pose (joints seen now
+:class:`~hmpo.planner.human.HumanPrediction` in base_link: the current pose (joints seen now
 where they are, hidden ones at the predictor's first horizon) then one point per horizon,
 with per-joint confidences (the network's ``1 - occlusion``; baselines: 1 for a joint seen
 now, 0 for a hidden one).
@@ -22,13 +22,13 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from closedloop.tasks import Task
-from loaders.dataset import OcclusionDataset, image_tensors
-from pipeline.occlusion import OcclusionProbe
-from planner.human import HumanPrediction
-from planner.kinematics import ArmModel
-from planner.trajectory import Trajectory
-from renderers import JointState
+from hmpo.closedloop.tasks import Task
+from hmpo.loaders.dataset import OcclusionDataset, image_tensors
+from hmpo.pipeline.occlusion import OcclusionProbe
+from hmpo.planner.human import HumanPrediction
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.trajectory import Trajectory
+from hmpo.renderers import JointState
 
 # Predictor: window batch (batch of one) -> joints (K, J, 3) colour optical frame, confidence
 # (K, J) and the predicted action class (None for predictors without an action head).
@@ -120,7 +120,7 @@ class HeadCamera:
 
 
 class Perception:
-    """``perceive(t, executed)`` for :func:`planner.loop.run_loop` from one predictor.
+    """``perceive(t, executed)`` for :func:`hmpo.planner.loop.run_loop` from one predictor.
 
     Every call's window visibility is kept in :attr:`seen` (cycle -> (J,) bool of the
     current frame) and the predicted action class in :attr:`actions`, for the evaluation.
@@ -157,7 +157,7 @@ class Perception:
 
 
 def network_predictor(net) -> Predict:
-    """A trained :class:`~models.network.HMPONet`: its joints and ``1 - occlusion``."""
+    """A trained :class:`~hmpo.models.network.HMPONet`: its joints and ``1 - occlusion``."""
     net.eval()
 
     def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, int]:
@@ -173,11 +173,11 @@ def network_predictor(net) -> Predict:
 def baseline_predictor(
     name: str, horizons, dt: float, tree, mean_pose, ekf=None, tuned=None
 ) -> Predict:
-    """A skeleton baseline of :mod:`models.baselines` (``"ekf"``, ``"ekf_tuned"``,
+    """A skeleton baseline of :mod:`hmpo.models.baselines` (``"ekf"``, ``"ekf_tuned"``,
     ``"constant_velocity"``, ...; a tuned one with its parameters ``tuned``, a
-    :class:`~models.baselines.TunedBaseline`); confidence 1 for the joints seen now, 0 for the
+    :class:`~hmpo.models.baselines.TunedBaseline`); confidence 1 for the joints seen now, 0 for the
     others."""
-    from models.baselines import predict_baseline
+    from hmpo.models.baselines import predict_baseline
 
     def predict(batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, None]:
         b = {k: batch[k].double() if k == "skeleton" else batch[k] for k in batch}

@@ -17,22 +17,22 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from closedloop.configs import CONFIGS
-from closedloop.metrics import (
+from hmpo.atomic import atomic_write_json, atomic_write_text
+from hmpo.closedloop.configs import CONFIGS
+from hmpo.closedloop.metrics import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_STREAM,
     bootstrap_mean_ci,
     bootstrap_rng,
     paired_differences,
 )
-from hmpo.atomic import atomic_write_json, atomic_write_text
+from hmpo.models.report import FAMILIES, VERDICT_RULE, verdict
 from hmpo.reference import PAPER
-from models.report import FAMILIES, VERDICT_RULE, verdict
-from renderers import JointState, RobotRenderer
+from hmpo.renderers import JointState, RobotRenderer
 
-# The paper's effects come from hmpo.reference, the one verdict rule from models.report.
+# The paper's effects come from hmpo.reference, the one verdict rule from hmpo.models.report.
 MAIN = ("baseline", "hmpo")
-# The loop's members of the EKF family (models.report.FAMILIES): the paper's EKF and the
+# The loop's members of the EKF family (hmpo.models.report.FAMILIES): the paper's EKF and the
 # tuned one, both under the baseline planner.
 EKF_FAMILY = tuple(c.name for c in CONFIGS if c.predictor in FAMILIES["ekf"])
 
@@ -263,7 +263,7 @@ def claims(results: dict) -> dict:
         out["occlusion_cost_pred_err_reduction_pct"] = reduction(
             c["hmpo"]["pred_err_cm"], c["hmpo_no_occlusion_cost"]["pred_err_cm"]
         )
-    # One verdict per claim, by models.report.verdict (positive effect = the paper's direction).
+    # One verdict per claim, by hmpo.models.report.verdict (positive effect = the paper's direction).
     if "pred_err_reduction_vs_ekf_pct" in out:
         out["pred_err_vs_ekf_verdict"] = verdict(
             out["pred_err_reduction_vs_ekf_pct"], PAPER["hmpo_vs_ekf_pct"]

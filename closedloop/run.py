@@ -1,15 +1,15 @@
-"""``hmpo plan-eval``: every configuration of :mod:`closedloop.configs` on the same seeded
+"""``hmpo plan-eval``: every configuration of :mod:`hmpo.closedloop.configs` on the same seeded
 tasks, with the trained predictors of each task's fold, then the table, JSON and plots.
 
-For each task (:mod:`closedloop.tasks`) and configuration the loop
-(:func:`planner.loop.run_loop`) runs with a fresh :class:`~closedloop.perception.HeadCamera`:
+For each task (:mod:`hmpo.closedloop.tasks`) and configuration the loop
+(:func:`hmpo.planner.loop.run_loop`) runs with a fresh :class:`~hmpo.closedloop.perception.HeadCamera`:
 every 0.5 s the camera renders the history window with the arm where it was, the
 predictor answers, the planner replans, the arm executes. Networks come from
 ``runs/train/<config>/<dataset>/<variant>/fold<k>`` (trained there first, through
-:func:`models.train.train_run`, when missing), so a task is only ever watched by models
+:func:`hmpo.models.train.train_run`, when missing), so a task is only ever watched by models
 that never saw its sequence. The tuned EKF of a task's fold is chosen the same way: by
-:func:`models.baselines.tune_baseline` on the samples of that fold's training folds
-(:func:`models.evaluate.training_folds`, exactly what the fold's networks were trained on),
+:func:`hmpo.models.baselines.tune_baseline` on the samples of that fold's training folds
+(:func:`hmpo.models.evaluate.training_folds`, exactly what the fold's networks were trained on),
 once per fold, and its parameters are recorded in ``results.json`` (``tuned_ekf_by_fold``).
 """
 
@@ -25,10 +25,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
-from closedloop.metrics import ActionTargets, EpisodeCurves, confidence_spread, episode_metrics
-from closedloop.parallel import forked_imap
-from closedloop.perception import (
+from hmpo.closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
+from hmpo.closedloop.metrics import ActionTargets, EpisodeCurves, confidence_spread, episode_metrics
+from hmpo.closedloop.parallel import forked_imap
+from hmpo.closedloop.perception import (
     HeadCamera,
     OraclePerception,
     Perception,
@@ -36,18 +36,18 @@ from closedloop.perception import (
     network_predictor,
     occlusion_probe,
 )
-from closedloop.tasks import Task, make_tasks
+from hmpo.closedloop.tasks import Task, make_tasks
+from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.models.baselines import TUNED, TunedBaseline, tune_baseline
+from hmpo.models.config import Config, load_config
+from hmpo.models.data import dataset_name
+from hmpo.models.evaluate import training_folds
+from hmpo.models.features import SampleStore
+from hmpo.models.train import DEFAULT_CACHE, default_out, load_trained, train_run
+from hmpo.planner.config import PlannerConfig
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.loop import run_loop
 from hmpo.robot import load_fetch
-from loaders.dataset import OcclusionDataset
-from models.baselines import TUNED, TunedBaseline, tune_baseline
-from models.config import Config, load_config
-from models.data import dataset_name
-from models.evaluate import training_folds
-from models.features import SampleStore
-from models.train import DEFAULT_CACHE, default_out, load_trained, train_run
-from planner.config import PlannerConfig
-from planner.kinematics import ArmModel
-from planner.loop import run_loop
 
 
 class Predictors:
@@ -74,7 +74,7 @@ class Predictors:
 
     def tuned(self, name: str, fold: int, tree) -> TunedBaseline:
         """Parameters of tuned baseline ``name`` for tasks of ``fold``: chosen by
-        :func:`~models.baselines.tune_baseline` on the other folds' samples only."""
+        :func:`~hmpo.models.baselines.tune_baseline` on the other folds' samples only."""
         key = (name, int(fold))
         if key not in self._tuned and key in self._reused:
             self._tuned[key] = self._reused[key]
@@ -104,7 +104,7 @@ class Predictors:
         """Take the tuned baselines that ``hmpo eval`` chose (its ``results.json``,
         ``tuned_by_fold``) instead of tuning again, where they are the very choice
         :meth:`tuned` would make: the same manifests, the same data, EKF and tuning settings,
-        the same samples, and the folds :func:`~models.evaluate.training_folds` gives. Any
+        the same samples, and the folds :func:`~hmpo.models.evaluate.training_folds` gives. Any
         other entry (or file) is left out with a line in the log; returns what is reused."""
         name = dataset_name(self.source)
         try:
@@ -216,15 +216,15 @@ def plan_eval(
     """Run the comparison and write ``out``/results.json, table.md and the figures.
 
     ``workers`` > 1 draws the candidate tasks and runs the tasks' episodes in that many
-    forked processes (:mod:`closedloop.parallel`; the same tasks and episodes, the same
+    forked processes (:mod:`hmpo.closedloop.parallel`; the same tasks and episodes, the same
     numbers: each depends on its own task and configuration only);
     ``tuned_from``, the ``results.json`` of ``hmpo eval`` on the same manifests and settings,
     gives the tuned baselines it chose instead of tuning them again (the same choice, see
     :meth:`Predictors.reuse_tuned`). ``share_perception`` (default) computes a perception
     that several configurations of a task get from the very same input once
     (:class:`SharedPerception`; the same answers, so the same numbers)."""
-    from closedloop.report import write_report
-    from models.baselines import SkeletonTree
+    from hmpo.closedloop.report import write_report
+    from hmpo.models.baselines import SkeletonTree
 
     config = load_config(config_name, overrides)
     if config.train.threads:
@@ -329,7 +329,7 @@ class SharedPerception:
     """``perceive(t, executed)`` of one configuration that reuses what another configuration
     of the same task already perceived with the same predictor from the same input: the same
     time and the arm at the same joint values at every frame of the history window (all that
-    :meth:`~closedloop.perception.HeadCamera.window` reads, so the predictor's answer is the
+    :meth:`~hmpo.closedloop.perception.HeadCamera.window` reads, so the predictor's answer is the
     same). Configurations differing in the planner only see the very same view until their
     arms part (at ``t = 0`` always, for whole episodes where a planner term changes nothing),
     and the loop perceives twice at ``t = 0`` (the first plan and the first replan).

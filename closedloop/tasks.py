@@ -2,7 +2,7 @@
 
 A task starts at a frame of a sequence of the evaluated folds (so the predictor that
 watches it was trained without it). The planner's scene generator
-(:func:`planner.scenes.make_scene`) puts tables and a bookshelf around the robot and draws
+(:func:`hmpo.planner.scenes.make_scene`) puts tables and a bookshelf around the robot and draws
 "move an object from a table or the shelf to a random goal"; the person stays exactly where
 the dataset filmed them (``placement="recorded"``), because the head camera's images show
 them there. Tasks are seeded by ``(seed, dataset, task number)`` alone.
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from closedloop.parallel import forked_imap
-from loaders.dataset import OcclusionDataset
-from planner.checks import sample_distances
-from planner.geometry import Boxes
-from planner.kinematics import ArmModel
-from planner.scenes import Scene, ends_clear, make_scene
+from hmpo.closedloop.parallel import forked_imap
+from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.planner.checks import sample_distances
+from hmpo.planner.geometry import Boxes
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.scenes import Scene, ends_clear, make_scene
 
 # The true person's capsule radius (m) in every distance the evaluation reports.
 BODY_RADIUS = 0.08

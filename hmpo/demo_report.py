@@ -12,14 +12,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from closedloop.report import ABLATION_RULE, fmt
-from closedloop.report import claims_text as loop_claims_text
 from hmpo.atomic import atomic_write_text
+from hmpo.closedloop.report import ABLATION_RULE, fmt
+from hmpo.closedloop.report import claims_text as loop_claims_text
+from hmpo.loaders.motion import motion_table
+from hmpo.models.goals import goals_table
+from hmpo.models.report import VERDICT_RULE, blanking_table, occlusion_table, probe_table, verdict
+from hmpo.models.report import claims_text as eval_claims_text
 from hmpo.reference import PAPER, PAPER_ACCURACY_OCCLUDED, PAPER_TABLE_I, REAL_MOTION
-from loaders.motion import motion_table
-from models.goals import goals_table
-from models.report import VERDICT_RULE, blanking_table, occlusion_table, probe_table, verdict
-from models.report import claims_text as eval_claims_text
 
 
 def _load(path: Path) -> dict | None:
@@ -39,7 +39,7 @@ def _pct(v) -> str:
 
 def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
     """One row per claim: the paper's effect, this run's, and the verdict of
-    :func:`models.report.verdict` (effects signed so that positive is the paper's direction)."""
+    :func:`hmpo.models.report.verdict` (effects signed so that positive is the paper's direction)."""
     rows = ["| claim (paper) | paper | this run | verdict |", "|---|---|---|---|"]
     if eval_results is not None:
         models = {n: d["models"] for n, d in eval_results.get("datasets", {}).items()}
@@ -108,7 +108,7 @@ CONFIDENCE_ABLATIONS = {
 def _ablation_rows(loop_results: dict) -> list[str]:
     """Rows of the claims table for :data:`CONFIDENCE_ABLATIONS`: the paired effect of
     switching each off (closed loop, mean over tasks [95% bootstrap CI]) and its verdict by
-    :data:`closedloop.report.ABLATION_RULE`; none when the run has no paired effects."""
+    :data:`hmpo.closedloop.report.ABLATION_RULE`; none when the run has no paired effects."""
     pairs = (loop_results.get("ablation_effects") or {}).get("pairs") or {}
     rows = []
     for name, what in CONFIDENCE_ABLATIONS.items():

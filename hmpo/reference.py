@@ -5,7 +5,7 @@ Planning", Park & Manocha) numbers, each with where in the paper it comes from, 
 real Kinect recordings' motion figures the demo dataset is held to. Reports, benchmarks
 and tests import them from here; none of them writes such a number itself. Rules (the
 ``occluded`` threshold in :mod:`hmpo.skeletons`, the verdict rule in
-:mod:`models.report`) are not figures and live beside the code that applies them.
+:mod:`hmpo.models.report`) are not figures and live beside the code that applies them.
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ PAPER = {
 }
 
 # Real Kinect recordings, for the demo dataset's motion (issue 11): figures of
-# loaders.motion.motion_statistics (None: not measured); the goal is each demo figure
-# within `band` of it (loaders.motion.compare_motion).
+# hmpo.loaders.motion.motion_statistics (None: not measured); the goal is each demo figure
+# within `band` of it (hmpo.loaders.motion.compare_motion).
 REAL_MOTION = {
-    "source": "UTKinect-Action3D, 20 sequences, measured with loaders.motion.motion_statistics",
+    "source": "UTKinect-Action3D, 20 sequences, measured with hmpo.loaders.motion.motion_statistics",
     "band": (0.7, 1.4),
     "zero_velocity_cm_by_horizon": {"0.5": 19.6, "1.0": 32.4, "2.0": 50.4, "3.0": 61.2},
     "joint_speed_median": 0.44,

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from hmpo.camera import PinholeCamera
+from hmpo.loaders.sequence import DatasetFormatError, Sequence
 from hmpo.skeletons import JointSet
-from loaders.sequence import DatasetFormatError, Sequence
 
 
 def resolve_inside(root: Path, relative: str) -> Path:
@@ -47,7 +47,7 @@ def boolean(name: str, value: object) -> bool:
 
 
 class DatasetReader(abc.ABC):
-    """Reads one on-disk dataset format into :class:`~loaders.sequence.Sequence` objects.
+    """Reads one on-disk dataset format into :class:`~hmpo.loaders.sequence.Sequence` objects.
 
     One subclass per format, chosen by name through :func:`get_reader`. Readers
     index skeletons and labels eagerly and images lazily. Parameters every reader takes:
@@ -55,7 +55,7 @@ class DatasetReader(abc.ABC):
     - ``max_distance_m`` (default 10): a joint farther from the sensor, or an infinite
       coordinate, quarantines its frame (``impossible_coordinates``).
     - ``verify_images`` (default False): decode every image fully at index time, beyond
-      the cheap header checks (:mod:`loaders.formats.image_checks`).
+      the cheap header checks (:mod:`hmpo.loaders.formats.image_checks`).
     """
 
     name: str
@@ -139,7 +139,7 @@ def register_reader(name: str) -> Callable:
 
 def get_reader(name: str, root: str | Path, **params) -> DatasetReader:
     """The reader for dataset ``name`` (utkinect, watchnpatch, occlusion_mocap, demo)."""
-    import loaders.formats  # noqa: F401  (registers the readers)
+    import hmpo.loaders.formats  # noqa: F401  (registers the readers)
 
     try:
         factory = _REGISTRY[name]
@@ -158,6 +158,6 @@ def get_reader(name: str, root: str | Path, **params) -> DatasetReader:
 
 
 def reader_names() -> list[str]:
-    import loaders.formats  # noqa: F401
+    import hmpo.loaders.formats  # noqa: F401
 
     return sorted(_REGISTRY)

@@ -7,7 +7,7 @@ sequence before it, or, before any, a centred square of the image height.
 
 The depth crop covers the same 3D region: the colour crop's centre, lifted to the person's
 depth (median joint depth), moved into the depth optical frame (``p_depth = p_colour -
-depth_to_colour``, as :mod:`renderers.compositing`) and projected with the depth
+depth_to_colour``, as :mod:`hmpo.renderers.compositing`) and projected with the depth
 intrinsics; its size scales by the focal lengths and the depth ratio.
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hmpo.camera import PinholeCamera
-from renderers.roi import Roi
+from hmpo.renderers.roi import Roi
 
 DEFAULT_MARGIN = 0.15
 DEFAULT_MIN_SIDE = 0.25

@@ -50,7 +50,7 @@ def _folder(path: Path, what: str) -> Path:
 
 
 def _legacy_root(manifest_dir: Path) -> Path:
-    from manifests.layout import REPORT_FILE
+    from hmpo.manifests.layout import REPORT_FILE
 
     try:
         recorded = json.loads((manifest_dir / REPORT_FILE).read_text())["root"]

@@ -2,7 +2,7 @@
 
 A manifest folder (``hmpo augment``) stores per frame only the skeleton, the robot's joint
 angles and the labels; this Dataset draws every image a sample needs from the raw dataset
-frames and the robot (:mod:`renderers`), inside the DataLoader worker that asks for it.
+frames and the robot (:mod:`hmpo.renderers`), inside the DataLoader worker that asks for it.
 
 Sample ``dataset[i]`` (dict of tensors; H history frames, S crop size, J joints, K horizons):
 
@@ -33,12 +33,12 @@ History frames sit at ``t + delta`` for ``delta`` in ``delta_timestamps`` = ``-(
 the nearest of the same sequence (so a gap inside a sequence repeats its neighbour, unflagged).
 History frames come from rows of the same version (original or augmented) as the sample.
 
-Crop: a square window around the projected skeleton (:mod:`loaders.crop`), rendered directly
-through :class:`renderers.Roi`; the depth window covers the same 3D region through the depth
+Crop: a square window around the projected skeleton (:mod:`hmpo.loaders.crop`), rendered directly
+through :class:`hmpo.renderers.Roi`; the depth window covers the same 3D region through the depth
 camera. ``crop_anchor="sample"`` (default) takes the *current* frame's window for every history
 frame, so the person's motion inside the window shows in the images; ``"frame"`` crops each
 history frame around its own skeleton, so a frame's crop is the same in every sample that
-holds it (what lets frozen features be computed once per frame, :mod:`models.features`), and
+holds it (what lets frozen features be computed once per frame, :mod:`hmpo.models.features`), and
 the motion is in ``crop_window`` and the skeleton instead.
 ``crop_jitter`` > 0 moves and scales it, seeded by ``(seed, row, epoch)`` (:meth:`set_epoch`);
 without jitter a sample does not depend on the epoch, the worker or the order of access.
@@ -46,7 +46,7 @@ without jitter a sample does not depend on the epoch, the worker or the order of
 Workers: the raw reader and the renderer are built lazily in each process and never
 pickled; the Dataset pickles as its parameters and numpy arrays of the manifest (a few MB).
 ``prerendered_dir`` reads the same images from PNG files written by
-:func:`loaders.dataset_prerender.prerender` (the benchmark's baseline).
+:func:`hmpo.loaders.dataset_prerender.prerender` (the benchmark's baseline).
 """
 
 from __future__ import annotations
@@ -62,13 +62,13 @@ import torch
 from torch.utils.data import Dataset
 
 from hmpo.camera import PinholeCamera
+from hmpo.loaders.crop import DEFAULT_MARGIN, DEFAULT_MIN_SIDE, CropPair, crop_pair, jittered
+from hmpo.loaders.crop import person_boxes as _person_boxes
+from hmpo.loaders.data_root import find_data_root
+from hmpo.loaders.dataset_index import IGNORE_INDEX, ManifestIndex
+from hmpo.manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_OFFSETS_S, VISIBLE
+from hmpo.renderers.robot_adapter import DETAILS
 from hmpo.skeletons import JointSet, get_joint_set
-from loaders.crop import DEFAULT_MARGIN, DEFAULT_MIN_SIDE, CropPair, crop_pair, jittered
-from loaders.crop import person_boxes as _person_boxes
-from loaders.data_root import find_data_root
-from loaders.dataset_index import IGNORE_INDEX, ManifestIndex
-from manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_OFFSETS_S, VISIBLE
-from renderers.robot_adapter import DETAILS
 
 CHANNELS = ("colour", "depth", "occlusion_colour", "occlusion_depth", "skeleton")
 IMAGE_CHANNELS = CHANNELS[:4]
@@ -98,7 +98,7 @@ class OcclusionDataset(Dataset):
     ``split``: ``"train"`` (every fold but ``fold``), ``"val"`` (fold ``fold``) or ``"all"``;
     original and augmented rows are both samples (``augmented=True/False`` keeps one kind).
     ``data_root``: the raw dataset folder (default: ``HMPO_DATA_ROOT``, else the absolute
-    ``root`` recorded in ``info.json``; never the working directory; :mod:`loaders.data_root`).
+    ``root`` recorded in ``info.json``; never the working directory; :mod:`hmpo.loaders.data_root`).
     ``detail``: the renderer's meshes. ``cache_frames``: decoded raw frames kept per process
     (consecutive samples share history frames). See the module docstring for the sample.
     """
@@ -181,7 +181,7 @@ class OcclusionDataset(Dataset):
         self.prerendered = None
         self.data_root: Path | None = None
         if prerendered_dir is not None:
-            from loaders.dataset_prerender import PrerenderedImages
+            from hmpo.loaders.dataset_prerender import PrerenderedImages
 
             if self.crop_jitter > 0:
                 raise ValueError(
@@ -387,7 +387,7 @@ class OcclusionDataset(Dataset):
 
     def _reader(self, state: _ProcessState):
         if state.reader is None:
-            from loaders.base import get_reader
+            from hmpo.loaders.base import get_reader
 
             if self.data_root is None:
                 raise ValueError("no raw dataset root: pass data_root=")
@@ -407,7 +407,7 @@ class OcclusionDataset(Dataset):
 
     def _renderer(self, state: _ProcessState):
         if state.renderer is None:
-            from renderers import RobotRenderer
+            from hmpo.renderers import RobotRenderer
 
             renderer = RobotRenderer(detail=self.detail, camera_stream=self.camera_stream)
             expected = self.index.info.get("robot", {}).get("description_hash")

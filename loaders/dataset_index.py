@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from manifests import load_info, read_manifest
-from manifests.schema import FUTURE_NONE, N_ROBOT_JOINTS, OCCLUDED
+from hmpo.manifests import load_info, read_manifest
+from hmpo.manifests.schema import FUTURE_NONE, N_ROBOT_JOINTS, OCCLUDED
 
 IGNORE_INDEX = -1
 

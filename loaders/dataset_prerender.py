@@ -1,6 +1,6 @@
 """The conventional alternative to on-demand rendering: the same crops, stored as image files.
 
-:func:`prerender` writes, for every sample of an :class:`~loaders.dataset.OcclusionDataset`
+:func:`prerender` writes, for every sample of an :class:`~hmpo.loaders.dataset.OcclusionDataset`
 and every frame of its history window, the requested image channels exactly as the Dataset
 renders them: colour and occlusion colour as PNG (colour optionally JPEG), depth and
 occlusion depth as 16-bit PNG in millimetres (65535 = the 10 m occlusion background)::
@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from loaders.dataset import BACKGROUND_DEPTH
-from renderers import depth_to_u16
+from hmpo.loaders.dataset import BACKGROUND_DEPTH
+from hmpo.renderers import depth_to_u16
 
 if TYPE_CHECKING:
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
 META_FILE = "prerender.json"
 FORMAT_VERSION = 1

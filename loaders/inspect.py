@@ -2,7 +2,7 @@
 
 Works on a skeleton-and-labels-only copy: absent images are counted, not fatal; present
 ones get the index stage's header checks (``--verify-images``: full decode).
-``--motion`` adds how much its people move (:func:`loaders.motion.motion_statistics`).
+``--motion`` adds how much its people move (:func:`hmpo.loaders.motion.motion_statistics`).
 A reader error on one sequence is reported in its row; the exit code is 1 when any
 sequence could not be read, and 2 when the dataset itself could not be (a bad reader
 parameter, no such folder, or no sequence found: e.g. the wrong ``--dataset``).
@@ -16,10 +16,10 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from hmpo.cli import key_value
-from loaders.base import get_reader, reader_names
-from loaders.motion import MOVING_SPEED, motion_statistics
-from loaders.sequence import Sequence
+from hmpo.command import key_value
+from hmpo.loaders.base import get_reader, reader_names
+from hmpo.loaders.motion import MOVING_SPEED, motion_statistics
+from hmpo.loaders.sequence import Sequence
 
 _EXAMPLES = 5
 

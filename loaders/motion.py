@@ -1,6 +1,6 @@
 """How much a dataset's people move: zero-velocity error by horizon, joint and root speeds.
 
-:func:`motion_statistics` works on any reader's :class:`~loaders.sequence.Sequence` objects
+:func:`motion_statistics` works on any reader's :class:`~hmpo.loaders.sequence.Sequence` objects
 (20, 25 or 15 joints, NaN joints, dropped or quarantined frames, irregular timestamps), so
 the same figures can be measured on the demo dataset and on real recordings
 (``hmpo inspect --motion``, ``python -m bench.run demo_motion``).
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpo.loaders.sequence import Sequence
 from hmpo.skeletons import get_joint_set
-from loaders.sequence import Sequence
 
 HORIZONS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 MOVING_SPEED = 0.3  # m/s: the root speed above which a frame pair counts as moving
@@ -218,7 +218,7 @@ def motion_table(root: str | Path, reference: dict, dataset: str = "demo") -> st
 
     A dataset that cannot be read gives a one-line note instead.
     """
-    from loaders.base import get_reader
+    from hmpo.loaders.base import get_reader
 
     try:
         stats = motion_statistics(get_reader(dataset, root).read_all())

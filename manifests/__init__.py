@@ -1,14 +1,14 @@
 """Manifests: Parquet per sequence per pipeline stage plus ``info.json``; joint angles, never images.
 
 ``read_manifest(folder)`` gives the final product as one Arrow table, ``load_info(folder)``
-its metadata; :mod:`manifests.schema` documents every column.
+its metadata; :mod:`hmpo.manifests.schema` documents every column.
 """
 
-from manifests.info import INFO_FILE, load_info, write_info
-from manifests.io import manifest_files, read_manifest, read_sequence_manifest
-from manifests.layout import manifest_path, sequence_name, sidecar_path, unit_name
-from manifests.parquet import read_manifest_file, table_bytes, write_manifest
-from manifests.schema import (
+from hmpo.manifests.info import INFO_FILE, load_info, write_info
+from hmpo.manifests.io import manifest_files, read_manifest, read_sequence_manifest
+from hmpo.manifests.layout import manifest_path, sequence_name, sidecar_path, unit_name
+from hmpo.manifests.parquet import read_manifest_file, table_bytes, write_manifest
+from hmpo.manifests.schema import (
     FUTURE_OFFSETS_S,
     N_FOLDS,
     SCHEMA_VERSION,

@@ -11,7 +11,7 @@ dataset folder, absolute), ``reader`` (name, params), ``fps``,
 (description_hash, joint_names, camera_stream), ``camera`` (colour, depth, depth_to_colour),
 ``seed``, ``future_offsets_s``, ``joint_states``, ``occluded_label``, ``action_kinds``,
 ``stages`` (per stage: params and code_version), ``folds`` (n_folds, method, assignment,
-frames_per_fold; see :mod:`pipeline.folds`), ``counts`` (sequences, frames, rows, labels,
+frames_per_fold; see :mod:`hmpo.pipeline.folds`), ``counts`` (sequences, frames, rows, labels,
 occluded_share, quarantined by reason, failed units per stage), ``columns`` (final column ->
 Arrow type) and ``sequences``.
 
@@ -27,7 +27,7 @@ import os
 from pathlib import Path
 
 from hmpo.atomic import atomic_write_json
-from manifests.schema import READABLE_VERSIONS, SCHEMA_VERSION, ManifestError
+from hmpo.manifests.schema import READABLE_VERSIONS, SCHEMA_VERSION, ManifestError
 
 INFO_FILE = "info.json"
 INFO_VERSION = 2

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from manifests.info import load_info
-from manifests.parquet import read_manifest_file
-from manifests.schema import STAGE_ALIASES, STAGES, ManifestError, stage_schema
+from hmpo.manifests.info import load_info
+from hmpo.manifests.parquet import read_manifest_file
+from hmpo.manifests.schema import STAGE_ALIASES, STAGES, ManifestError, stage_schema
 
 
 def _stage(stage: str) -> str:

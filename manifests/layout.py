@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 from urllib.parse import quote, unquote
 
-from manifests.schema import STAGE_ALIASES
+from hmpo.manifests.schema import STAGE_ALIASES
 
 FAILURES_FILE = "_failures.json"
 REPORT_FILE = "report.json"

@@ -16,7 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hmpo.atomic import atomic_write_bytes
-from manifests.schema import ManifestError, check_metadata, stage_schema, validate_table
+from hmpo.manifests.schema import ManifestError, check_metadata, stage_schema, validate_table
 
 ROW_GROUP_SIZE = 1 << 16
 COMPRESSION = "zstd"

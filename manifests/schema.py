@@ -31,7 +31,7 @@ META_VERSION = b"hmpo.schema_version"
 META_STAGE = b"hmpo.stage"
 META_JOINTS = b"hmpo.n_joints"
 
-# Per-joint states, as renderers.occlusion.JointState (repeated here so that reading a
+# Per-joint states, as hmpo.renderers.occlusion.JointState (repeated here so that reading a
 # manifest never imports the renderer).
 VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2
 JOINT_STATE_NAMES = {VISIBLE: "visible", OCCLUDED: "occluded", OUTSIDE: "outside"}

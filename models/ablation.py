@@ -24,7 +24,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 import torch
 
-from models.metrics import CM
+from hmpo.models.metrics import CM
 
 BLANK_VALUES = {"colour": 0.0, "depth": 0.0, "occlusion_colour": 1.0, "occlusion_depth": 10.0}
 CHANNEL_PLANES = {"colour": 3, "depth": 1, "occlusion_colour": 3, "occlusion_depth": 1}

@@ -14,10 +14,10 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
-from models.data import collate
-from models.features import SampleStore
-from models.network import HMPONet
-from models.pose import observed_mask
+from hmpo.models.data import collate
+from hmpo.models.features import SampleStore
+from hmpo.models.network import HMPONet
+from hmpo.models.pose import observed_mask
 
 
 class CachedBatches:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from models.variants import VARIANTS
+from hmpo.models.variants import VARIANTS
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 HORIZONS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -33,7 +33,7 @@ class DataConfig:
     seed: int = 0
     num_workers: int = 0
     # "sample": every history frame in the current frame's crop; "frame": each in its own
-    # (loaders.dataset.OcclusionDataset, crop_anchor).
+    # (hmpo.loaders.dataset.OcclusionDataset, crop_anchor).
     crop_anchor: str = "sample"
 
 
@@ -44,7 +44,7 @@ class BackboneConfig:
     ``weights`` is a local torchvision ResNet-18 state dict (ImageNet for the paper, width
     64 only); ``pretrained`` is an encoders file of ``hmpo pretrain`` (one encoder per image
     channel, pretrained on proxy tasks on sequences disjoint from the evaluated ones,
-    :mod:`models.pretrain`). ``trainable="auto"`` freezes the backbones when either is
+    :mod:`hmpo.models.pretrain`). ``trainable="auto"`` freezes the backbones when either is
     given and trains them from scratch otherwise. Frozen backbones have their features
     computed once and cached (``cache_features``).
     """

@@ -1,5 +1,5 @@
-"""Where samples come from: a manifest folder (``loaders.dataset.OcclusionDataset``) or
-``synthetic:N`` (:class:`models.synthetic.SyntheticOcclusionDataset`), behind one call.
+"""Where samples come from: a manifest folder (``hmpo.loaders.dataset.OcclusionDataset``) or
+``synthetic:N`` (:class:`hmpo.models.synthetic.SyntheticOcclusionDataset`), behind one call.
 
 Also the few facts the training and evaluation code needs from a dataset,
 whichever kind: its name, the fold of each sample, the history time step.
@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from models.config import DataConfig
+from hmpo.models.config import DataConfig
 
 SYNTHETIC_PREFIX = "synthetic:"
 
@@ -35,13 +35,13 @@ def make_dataset(
     """The samples of ``source`` (manifest folder or ``synthetic:N``) for one split and fold."""
     channels = tuple(channels)
     if is_synthetic(source):
-        from models.synthetic import SyntheticOcclusionDataset
+        from hmpo.models.synthetic import SyntheticOcclusionDataset
 
         n = int(str(source)[len(SYNTHETIC_PREFIX) :] or 64)
         return SyntheticOcclusionDataset(
             n, split, fold, channels, data.history, data.horizons, data.crop, data.seed
         )
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
     return OcclusionDataset(
         source,

@@ -6,14 +6,14 @@ each dataset and each fold of ``eval.folds`` it trains every variant of
 ``runs/train/<config>/<dataset>/<variant>/fold<k>``), predicts the fold's
 samples, and runs the baselines on the same samples (the tuned baselines with the
 parameters chosen on that fold's training folds, :func:`tune_baselines`). Predictions of all folds
-are pooled per model and summarised (:func:`models.metrics.summarize`); the
-report (:mod:`models.report`) writes the tables, the error-vs-time plots and
+are pooled per model and summarised (:func:`hmpo.models.metrics.summarize`); the
+report (:mod:`hmpo.models.report`) writes the tables, the error-vs-time plots and
 ``results.json``.
 
 Besides the errors, per network: the occlusion head's AUC and Brier skill per horizon
-(against the training folds' hidden rate, :func:`models.metrics.occlusion_scores`), the
-error with its image channels blanked (:mod:`models.ablation`); per dataset with cached
-features, the linear feature probes of :mod:`models.probe`.
+(against the training folds' hidden rate, :func:`hmpo.models.metrics.occlusion_scores`), the
+error with its image channels blanked (:mod:`hmpo.models.ablation`); per dataset with cached
+features, the linear feature probes of :mod:`hmpo.models.probe`.
 """
 
 from __future__ import annotations
@@ -27,9 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hmpo.skeletons import JointSet, get_joint_set
-from models.ablation import blank_features, blanked_batches, blanked_summary
-from models.baselines import (
+from hmpo.models.ablation import blank_features, blanked_batches, blanked_summary
+from hmpo.models.baselines import (
     BASELINES,
     TUNED,
     SkeletonTree,
@@ -37,22 +36,22 @@ from models.baselines import (
     predict_baseline,
     tune_baseline,
 )
-from models.batches import CachedBatches, dataset_batches, pose_priors, to_device
-from models.config import Config, load_config, parse_overrides
-from models.data import dataset_name, make_dataset
-from models.features import SampleStore
-from models.goals import goals, goals_table
-from models.losses import joint_valid_mask
-from models.metrics import (
+from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_device
+from hmpo.models.config import Config, load_config, parse_overrides
+from hmpo.models.data import dataset_name, make_dataset
+from hmpo.models.features import SampleStore
+from hmpo.models.goals import goals, goals_table
+from hmpo.models.losses import joint_valid_mask
+from hmpo.models.metrics import (
     error_distance,
     hidden_rate,
     occluded_frames,
     occlusion_scores,
     summarize,
 )
-from models.network import HMPONet
-from models.probe import feature_probes, probe_targets
-from models.report import (
+from hmpo.models.network import HMPONet
+from hmpo.models.probe import feature_probes, probe_targets
+from hmpo.models.report import (
     accuracy_table,
     blanking_table,
     claims,
@@ -62,7 +61,7 @@ from models.report import (
     probe_table,
     write_report,
 )
-from models.train import (
+from hmpo.models.train import (
     DEFAULT_CACHE,
     build_encoder,
     default_out,
@@ -70,11 +69,12 @@ from models.train import (
     pick_device,
     train_run,
 )
-from models.variants import VARIANTS, get_variant
+from hmpo.models.variants import VARIANTS, get_variant
+from hmpo.skeletons import JointSet, get_joint_set
 
 
 def _joint_set(name: str) -> JointSet:
-    from models.synthetic import SYNTHETIC_JOINTS
+    from hmpo.models.synthetic import SYNTHETIC_JOINTS
 
     return SYNTHETIC_JOINTS if name == SYNTHETIC_JOINTS.name else get_joint_set(name)
 
@@ -139,7 +139,7 @@ def tune_baselines(
 
 
 def probe_store(source: str, config: Config, store: SampleStore, log=print) -> dict:
-    """``{channel: {target: probe}}``: :func:`models.probe.feature_probes` of the cached
+    """``{channel: {target: probe}}``: :func:`hmpo.models.probe.feature_probes` of the cached
     features of ``store`` against the targets of its samples (manifest rows
     ``store.meta["index"]``). Empty for a source without a camera (synthetic), without
     cached features, or with fewer than 3 folds (a cross-validated probe needs 3)."""
@@ -195,7 +195,7 @@ def train_in_parallel(
     With cached features a training is one thread of small matrix products, so one process
     per core trains that many runs at once; each run is seeded by itself, so its weights do
     not depend on ``workers`` or on the order. Finished runs are skipped by
-    :func:`~models.train.train_run`, so the evaluation loop then only loads them."""
+    :func:`~hmpo.models.train.train_run`, so the evaluation loop then only loads them."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -423,7 +423,7 @@ def _mean_over_folds(rates: list[list[float]]) -> list[float | None]:
 
 
 def _blanked(pool: _Pool, channels: tuple[str, ...], horizons) -> dict:
-    """The blanked errors of one network (:func:`models.ablation.blanked_summary`): every
+    """The blanked errors of one network (:func:`hmpo.models.ablation.blanked_summary`): every
     image channel blanked at once, and ``by_channel`` each one alone."""
     if not channels or pool.get("err_blank_all") is None:
         return {}

@@ -27,8 +27,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from models.config import Config
-from models.data import (
+from hmpo.models.config import Config
+from hmpo.models.data import (
     collate,
     dataset_name,
     history_dt,
@@ -37,8 +37,8 @@ from models.data import (
     sample_folds,
     source_digest,
 )
-from models.network import ImageEncoder
-from models.pretrain import check_disjoint, load_pretrained
+from hmpo.models.network import ImageEncoder
+from hmpo.models.pretrain import check_disjoint, load_pretrained
 
 # Part of the cache key: a store written with other META_KEYS is not read back.
 STORE_VERSION = 3
@@ -143,7 +143,7 @@ class SampleStore:
         """Load what is cached for ``source``; render and encode the channels that are not.
 
         With pretrained encoders (``backbone.pretrained``) a source sharing a sequence with
-        their pretraining split is refused (:class:`models.pretrain.LeakError`)."""
+        their pretraining split is refused (:class:`hmpo.models.pretrain.LeakError`)."""
         if config.backbone.pretrained and encoders and not is_synthetic(source):
             blob = load_pretrained(config.backbone.pretrained)
             check_disjoint(blob["pretraining"]["sequence_digests"], source)

@@ -1,6 +1,6 @@
 """Whether an evaluation shows what a working predictor must show (the targets of issue 12).
 
-Not paper claims (those are :func:`models.report.claims`, judged by the verdict rule) but
+Not paper claims (those are :func:`hmpo.models.report.claims`, judged by the verdict rule) but
 thresholds that tell a working setup from a broken one, each checked as ``met`` or not on
 the numbers of ``results.json``:
 

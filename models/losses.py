@@ -1,4 +1,4 @@
-"""Training loss: the four heads of :class:`~models.network.HMPONet` against a batch.
+"""Training loss: the four heads of :class:`~hmpo.models.network.HMPONet` against a batch.
 
 * joints: mean Euclidean distance over valid future joints (the paper's d_err,
   in metres, so the loss optimises the reported metric directly);
@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from models.config import LossConfig
+from hmpo.models.config import LossConfig
 
 
 def joint_valid_mask(batch: dict[str, torch.Tensor]) -> torch.Tensor:

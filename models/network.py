@@ -4,7 +4,7 @@ Per history frame: a ResNet-18 feature vector (1,000-d) of each image channel
 the variant uses (colour, depth, occlusion colour, occlusion depth; one
 backbone each), for skeleton variants the tracked skeleton vector (x, y, z
 per joint, hidden joints zeroed) and, for image variants, where the crop lies
-in the frame (``crop_window``, see :class:`~models.config.NetworkConfig`),
+in the frame (``crop_window``, see :class:`~hmpo.models.config.NetworkConfig`),
 concatenated into a fully connected layer of 1,000 and an LSTM. From the LSTM state at the current frame:
 
 * ``action_logits`` (B, C): every class of the dataset including ``occluded``;
@@ -32,10 +32,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from models.config import BackboneConfig, NetworkConfig
-from models.pose import fill_unseen, last_seen, observed_mask
-from models.resnet import ResNet18, load_torchvision_weights
-from models.variants import Variant
+from hmpo.models.config import BackboneConfig, NetworkConfig
+from hmpo.models.pose import fill_unseen, last_seen, observed_mask
+from hmpo.models.resnet import ResNet18, load_torchvision_weights
+from hmpo.models.variants import Variant
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -95,7 +95,7 @@ class PerHorizonLinear(nn.Module):
 
 
 class HMPONet(nn.Module):
-    """The section 4.1 network for one :class:`~models.variants.Variant`."""
+    """The section 4.1 network for one :class:`~hmpo.models.variants.Variant`."""
 
     def __init__(
         self,

@@ -43,18 +43,18 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from hmpo.atomic import atomic_write_bytes
-from models.config import Config, DataConfig, load_config, parse_overrides
-from models.data import collate, dataset_name, make_dataset, source_digest
-from models.network import ImageEncoder
-from models.probe import probe_targets
-from models.variants import IMAGE_CHANNELS
+from hmpo.models.config import Config, DataConfig, load_config, parse_overrides
+from hmpo.models.data import collate, dataset_name, make_dataset, source_digest
+from hmpo.models.network import ImageEncoder
+from hmpo.models.probe import probe_targets
+from hmpo.models.variants import IMAGE_CHANNELS
 
 FORMAT = "hmpo-pretrained-encoders"
 FORMAT_VERSION = 1
 MASK_GRID = 4
 THUMBNAIL = 8
 _DEPTH_SCALE = 3.0
-_BACKGROUND_DEPTH = 10.0  # occlusion depth of "no robot" (loaders.dataset)
+_BACKGROUND_DEPTH = 10.0  # occlusion depth of "no robot" (hmpo.loaders.dataset)
 
 
 class LeakError(ValueError):
@@ -276,7 +276,7 @@ def train_encoder(
     log=print,
 ) -> tuple[ImageEncoder, list[dict]]:
     """One channel's encoder, trained from its seeded initialisation on ``train_idx``."""
-    from models.train import build_encoder
+    from hmpo.models.train import build_encoder
 
     plain = dataclasses.replace(config.backbone, weights=None, pretrained=None)
     encoder = build_encoder(dataclasses.replace(config, backbone=plain), channel)

@@ -32,7 +32,7 @@ PROBE_TARGETS = ("joints_2d", "occlusion")
 
 def probe_targets(dataset, rows: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """(N, D) targets and (N, D) validity masks of manifest ``rows`` of an
-    :class:`~loaders.dataset.OcclusionDataset` (see the module docstring). Sources without
+    :class:`~hmpo.loaders.dataset.OcclusionDataset` (see the module docstring). Sources without
     a camera (the synthetic source) have none: an empty dict."""
     index = getattr(dataset, "index", None)
     if index is None or not hasattr(dataset, "crop_for"):

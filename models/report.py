@@ -13,9 +13,9 @@ Files written into the output folder:
 * ``table_occlusion.md``: per network and horizon, the occlusion head's ROC AUC and Brier
   skill over the training folds' hidden rate;
 * ``table_blanking.md``: per network, the 3 s error with its image channels blanked
-  (:mod:`models.ablation`), all at once and one at a time, and the check that blanking
+  (:mod:`hmpo.models.ablation`), all at once and one at a time, and the check that blanking
   makes every variant worse;
-* ``table_probe.md``: the linear feature probes (:mod:`models.probe`), gain per image
+* ``table_probe.md``: the linear feature probes (:mod:`hmpo.models.probe`), gain per image
   channel and target;
 * ``claims.md`` and ``results.json`` (every number; schema in the README).
 """
@@ -27,9 +27,9 @@ import math
 import os
 from pathlib import Path
 
+from hmpo.models.goals import goals_table
+from hmpo.models.metrics import relative_reduction
 from hmpo.reference import PAPER
-from models.goals import goals_table
-from models.metrics import relative_reduction
 
 # The baseline families: a claim against a family is checked against its stronger member.
 FAMILIES = {
@@ -183,7 +183,7 @@ BLANKING_RULE = (
 def blanking_table(results: dict) -> str:
     """Per dataset and network: normal and blanked 3 s error, and the drop (cm) with all
     image channels blanked and with each alone."""
-    from models.variants import IMAGE_CHANNELS
+    from hmpo.models.variants import IMAGE_CHANNELS
 
     lines = ["Input blanking: 3 s error (cm) with image channels replaced by blank images; "
              "drop = blanked - normal (positive = worse without the images)."]  # fmt: skip

@@ -1,4 +1,4 @@
-"""A synthetic dataset with exactly the sample contract of ``loaders.dataset.OcclusionDataset``.
+"""A synthetic dataset with exactly the sample contract of ``hmpo.loaders.dataset.OcclusionDataset``.
 
 For tests, benchmarks and ``--synthetic`` smoke runs without rendered data: a
 5-joint stick figure translating at a constant velocity in front of the
@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from hmpo.models.config import HORIZONS
 from hmpo.skeletons import JointSet
-from models.config import HORIZONS
 
 SYNTHETIC_JOINTS = JointSet(
     name="synthetic5",

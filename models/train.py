@@ -10,10 +10,10 @@ uninterrupted run; a finished run returns at once.
 
 Data: with frozen backbones (``backbone.trainable`` false, or ``"auto"`` with
 ImageNet weights) every sample is rendered and encoded once into a feature
-cache (:mod:`models.features`) and training reads features; with trainable
+cache (:mod:`hmpo.models.features`) and training reads features; with trainable
 backbones the Dataset renders every epoch.
 
-Distributed: ``torchrun --nproc_per_node=N -m models.train ...`` runs
+Distributed: ``torchrun --nproc_per_node=N -m hmpo.models.train ...`` runs
 data-parallel (gloo on CPU, NCCL on GPU) with a ``DistributedSampler``; rank 0
 writes the checkpoint.
 """
@@ -36,7 +36,7 @@ import torch.distributed as dist
 from torch import nn
 
 from hmpo.atomic import atomic_write_text
-from models.batches import (
+from hmpo.models.batches import (
     CachedBatches,
     dataset_batches,
     fit_feature_norm,
@@ -44,22 +44,22 @@ from models.batches import (
     pose_priors,
     to_device,
 )
-from models.checkpoint import (
+from hmpo.models.checkpoint import (
     CHECKPOINT,
     find_checkpoint,
     load_checkpoint,
     save_checkpoint,
     set_rng_state,
 )
-from models.config import Config, load_config, parse_overrides
-from models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
-from models.features import SampleStore, encoder_digest
-from models.losses import hmpo_loss, joint_valid_mask
-from models.metrics import error_distance
-from models.network import HMPONet, ImageEncoder
-from models.pretrain import load_pretrained, load_pretrained_encoder
-from models.resnet import load_torchvision_weights
-from models.variants import IMAGE_CHANNELS, get_variant
+from hmpo.models.config import Config, load_config, parse_overrides
+from hmpo.models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
+from hmpo.models.features import SampleStore, encoder_digest
+from hmpo.models.losses import hmpo_loss, joint_valid_mask
+from hmpo.models.metrics import error_distance
+from hmpo.models.network import HMPONet, ImageEncoder
+from hmpo.models.pretrain import load_pretrained, load_pretrained_encoder
+from hmpo.models.resnet import load_torchvision_weights
+from hmpo.models.variants import IMAGE_CHANNELS, get_variant
 
 DEFAULT_CACHE = Path("runs/cache/features")
 
@@ -244,7 +244,7 @@ def train_run(
     found = find_checkpoint(ckpt_path)
     ckpt = found.payload
     if found.problems:
-        # A bad file is skipped for the epoch before it (models.checkpoint), said once.
+        # A bad file is skipped for the epoch before it (hmpo.models.checkpoint), said once.
         using = (
             f"resuming from {found.file.name} (epoch {ckpt['epoch']})"
             if ckpt is not None
@@ -440,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``hmpo train`` and ``torchrun -m models.train``."""
+    """Entry point of ``hmpo train`` and ``torchrun -m hmpo.models.train``."""
     args = build_parser().parse_args(argv)
     config = load_config(args.config, parse_overrides(args.set))
     world = int(os.environ.get("WORLD_SIZE", "1"))

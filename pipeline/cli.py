@@ -20,14 +20,14 @@ import os
 import sys
 from dataclasses import replace
 
-from hmpo.cli import Interrupted, key_value, stop_on_signals
-from loaders import DatasetFormatError, reader_names
-from pipeline.executors import EXECUTORS
-from pipeline.motion import MotionParams
-from pipeline.registry import STAGE_ORDER
-from pipeline.runner import JobLocked, run_job
-from pipeline.spec import JobSpec, OcclusionParams
-from pipeline.summary import format_report
+from hmpo.command import Interrupted, key_value, stop_on_signals
+from hmpo.loaders import DatasetFormatError, reader_names
+from hmpo.pipeline.executors import EXECUTORS
+from hmpo.pipeline.motion import MotionParams
+from hmpo.pipeline.registry import STAGE_ORDER
+from hmpo.pipeline.runner import JobLocked, run_job
+from hmpo.pipeline.spec import JobSpec, OcclusionParams
+from hmpo.pipeline.summary import format_report
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,7 +130,7 @@ def _augment(argv: list[str] | None) -> int:
         return 2
     status = 0 if job.ok else 1
     if args.contact_sheet and job.info is not None:
-        from pipeline.contact_sheet import write_contact_sheet
+        from hmpo.pipeline.contact_sheet import write_contact_sheet
 
         try:
             print(f"contact sheet: {write_contact_sheet(spec.out, spec.root, args.contact_sheet)}")

@@ -13,9 +13,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from loaders import get_reader
-from manifests import load_info, read_manifest
-from manifests.schema import OCCLUDED
+from hmpo.loaders import get_reader
+from hmpo.manifests import load_info, read_manifest
+from hmpo.manifests.schema import OCCLUDED
 
 
 def pick_rows(n_occluded: np.ndarray, n: int) -> np.ndarray:
@@ -35,8 +35,8 @@ def contact_sheet(
     manifest_dir: str | os.PathLike, root: str | os.PathLike, n: int = 6, tile_width: int = 240
 ) -> np.ndarray:
     """The sheet as a BGR image; needs the raw dataset's images at ``root``."""
-    from renderers import RobotRenderer
-    from renderers.preview import sheet_row
+    from hmpo.renderers import RobotRenderer
+    from hmpo.renderers.preview import sheet_row
 
     info = load_info(manifest_dir)
     reader = get_reader(info["dataset"], root, **info["reader"]["params"])

@@ -9,11 +9,11 @@ from __future__ import annotations
 from functools import cached_property
 
 from hmpo.camera import PinholeCamera
+from hmpo.loaders import DatasetReader, get_reader
+from hmpo.pipeline.actions import ActionKinds
+from hmpo.pipeline.occlusion import OcclusionProbe
+from hmpo.pipeline.spec import JobSpec
 from hmpo.skeletons import JointSet
-from loaders import DatasetReader, get_reader
-from pipeline.actions import ActionKinds
-from pipeline.occlusion import OcclusionProbe
-from pipeline.spec import JobSpec
 
 _CACHE: dict[tuple, Context] = {}
 

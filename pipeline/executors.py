@@ -1,4 +1,4 @@
-"""Executors: run :func:`pipeline.worker.execute` over tasks, yielding results as they finish.
+"""Executors: run :func:`hmpo.pipeline.worker.execute` over tasks, yielding results as they finish.
 
 - ``serial``: in this process (debugging, tests).
 - ``local`` (default): a pool of ``workers`` spawned processes, each limited to one BLAS /
@@ -32,7 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 
-from pipeline.worker import FAILED, Task, UnitResult, execute
+from hmpo.pipeline.worker import FAILED, Task, UnitResult, execute
 
 THREAD_VARIABLES = (
     "OMP_NUM_THREADS",

@@ -15,7 +15,7 @@ import json
 import os
 from pathlib import Path
 
-from manifests.layout import LOCK_FILE, REPORT_FILE
+from hmpo.manifests.layout import LOCK_FILE, REPORT_FILE
 
 CODE_FIELDS = ("code_version", "key", "sidecar_sha256")
 

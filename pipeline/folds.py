@@ -13,14 +13,14 @@ them again. Sequences without a frozen fold, in decreasing size (ties broken by 
 hash of the name), each go to the fold with the fewest frames so far, counting the frozen
 ones (ties: the lowest fold). A fresh product's folds therefore depend only on the seed,
 the dataset and the sequences' names and frame counts; a changed seed or dataset is a new
-split (:func:`pipeline.product.frozen_folds` ignores a product of another seed).
+split (:func:`hmpo.pipeline.product.frozen_folds` ignores a product of another seed).
 """
 
 from __future__ import annotations
 
 import hashlib
 
-from manifests.schema import N_FOLDS
+from hmpo.manifests.schema import N_FOLDS
 
 # Recorded in info.json (``folds.method``) so a reader knows the rule above applies.
 FOLD_METHOD = "balanced-frozen"

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_VISIBLE, OCCLUDED, VISIBLE
+from hmpo.manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_VISIBLE, OCCLUDED, VISIBLE
 
 
 def hidden_counts(states: np.ndarray) -> np.ndarray:

@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from hmpo.pipeline import planning
+from hmpo.pipeline.occlusion import OcclusionProbe
 from hmpo.robot import TUCKED_ARM
-from pipeline import planning
-from pipeline.occlusion import OcclusionProbe
 
 OCCLUDED = 1
 

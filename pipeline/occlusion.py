@@ -1,7 +1,7 @@
 """The pipeline's one seam to ``renderers/``: per-joint occlusion of skeletons by the robot.
 
 States come from the renderer's robot depth layer (``RobotRenderer.render_layer``) read by
-``renderers.joint_occlusion``; nothing here is a second geometric test. The original frames
+``hmpo.renderers.joint_occlusion``; nothing here is a second geometric test. The original frames
 (no robot) go through the same function with an empty layer, so a joint's VISIBLE/OUTSIDE
 decision is the renderer's in both versions.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmpo.camera import PinholeCamera
-from renderers import RobotLayer, RobotRenderer, joint_occlusion
+from hmpo.renderers import RobotLayer, RobotRenderer, joint_occlusion
 
 
 class OcclusionProbe:

@@ -15,16 +15,16 @@ from functools import lru_cache
 
 import numpy as np
 
+from hmpo.planner.checks import CheckResult, check_trajectory
+from hmpo.planner.config import PlannerConfig
+from hmpo.planner.geometry import Boxes, box_box
+from hmpo.planner.human import HumanMotion, HumanPrediction
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.optimizer import Planner
+from hmpo.planner.scenes import Scene, make_scene
+from hmpo.planner.trajectory import Trajectory
 from hmpo.robot import load_fetch
 from hmpo.robot.ik import solve_arm_ik
-from planner.checks import CheckResult, check_trajectory
-from planner.config import PlannerConfig
-from planner.geometry import Boxes, box_box
-from planner.human import HumanMotion, HumanPrediction
-from planner.kinematics import ArmModel
-from planner.optimizer import Planner
-from planner.scenes import Scene, make_scene
-from planner.trajectory import Trajectory
 
 __all__ = [
     "ArmModel",

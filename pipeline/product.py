@@ -4,7 +4,7 @@ The runner sets the previous ``info.json`` aside when it starts (``.info.previou
 and writes the new one last; between the two, this module reads the previous one back.
 
 - :func:`folds_for_run`: the folds of this run's sequences. Every sequence keeps the fold
-  the previous product gave it (:mod:`pipeline.folds`); one the product left out (its unit
+  the previous product gave it (:mod:`hmpo.pipeline.folds`); one the product left out (its unit
   failed) keeps the fold of its complete folds sidecar. ``JobSpec.reassign_folds`` deals
   all folds again.
 - :func:`carry_over`: a run over some sequences (``--sequences``) updates those and keeps
@@ -20,16 +20,16 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from manifests.info import INFO_FILE, check_info
-from manifests.layout import FAILURES_FILE, PREVIOUS_INFO_FILE, sequence_name, stage_dir
-from manifests.schema import N_FOLDS, ManifestError
-from pipeline.context import Context, context_for
-from pipeline.folds import assign_folds
-from pipeline.registry import STAGE_ORDER, get_stage
-from pipeline.sidecar import complete, read_sidecar
-from pipeline.spec import JobSpec
-from pipeline.versions import sha256_json
-from pipeline.worker import SKIPPED, UnitResult
+from hmpo.manifests.info import INFO_FILE, check_info
+from hmpo.manifests.layout import FAILURES_FILE, PREVIOUS_INFO_FILE, sequence_name, stage_dir
+from hmpo.manifests.schema import N_FOLDS, ManifestError
+from hmpo.pipeline.context import Context, context_for
+from hmpo.pipeline.folds import assign_folds
+from hmpo.pipeline.registry import STAGE_ORDER, get_stage
+from hmpo.pipeline.sidecar import complete, read_sidecar
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.versions import sha256_json
+from hmpo.pipeline.worker import SKIPPED, UnitResult
 
 # The detail of a carried-over unit (a skipped unit the run did not even look at).
 KEPT = "kept from the previous product"

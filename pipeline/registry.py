@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from functools import cache
 
-from pipeline.stages import Stage
+from hmpo.pipeline.stages import Stage
 
 STAGE_ORDER = ("index", "robot", "occlusion", "folds")
 
@@ -13,19 +13,19 @@ STAGE_ORDER = ("index", "robot", "occlusion", "folds")
 def get_stage(name: str) -> Stage:
     """The stage object called ``name`` (imports its module on first use)."""
     if name == "index":
-        from pipeline.stage_index import IndexStage
+        from hmpo.pipeline.stage_index import IndexStage
 
         return IndexStage()
     if name == "robot":
-        from pipeline.stage_robot import RobotStage
+        from hmpo.pipeline.stage_robot import RobotStage
 
         return RobotStage()
     if name == "occlusion":
-        from pipeline.stage_occlusion import OcclusionStage
+        from hmpo.pipeline.stage_occlusion import OcclusionStage
 
         return OcclusionStage()
     if name == "folds":
-        from pipeline.stage_folds import FoldsStage
+        from hmpo.pipeline.stage_folds import FoldsStage
 
         return FoldsStage()
     raise KeyError(f"unknown stage {name!r}; known: {STAGE_ORDER}")

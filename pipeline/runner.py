@@ -10,7 +10,7 @@ depend on scheduling. A run in which every unit failed writes none: it puts the 
 ``info.json`` back when every file that one lists is unchanged.
 
 Only this process writes into the folder: workers return their outputs and
-:func:`pipeline.worker.commit` writes them here. A run stopped early (SIGTERM, Ctrl-C, a
+:func:`hmpo.pipeline.worker.commit` writes them here. A run stopped early (SIGTERM, Ctrl-C, a
 full disk or a read-only folder) terminates its workers at once and puts the previous
 ``info.json`` back on the same condition; an unwritable folder is one
 :class:`OutputUnwritable` line (``no space left on <path>``, ``cannot write <path>``), and a
@@ -31,22 +31,22 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hmpo.atomic import atomic_write_json, remove_stale_temporaries, unwritable
-from manifests.info import INFO_FILE, write_info
-from manifests.layout import (
+from hmpo.manifests.info import INFO_FILE, write_info
+from hmpo.manifests.layout import (
     FAILURES_FILE,
     LOCK_FILE,
     PREVIOUS_INFO_FILE,
     REPORT_FILE,
     stage_dir,
 )
-from pipeline.context import context_for
-from pipeline.executors import make_executor
-from pipeline.product import carry_over, folds_for_run
-from pipeline.registry import STAGE_ORDER
-from pipeline.sidecar import file_sha256
-from pipeline.spec import JobSpec
-from pipeline.summary import build_info, build_report
-from pipeline.worker import FAILED, Task, UnitResult, commit
+from hmpo.pipeline.context import context_for
+from hmpo.pipeline.executors import make_executor
+from hmpo.pipeline.product import carry_over, folds_for_run
+from hmpo.pipeline.registry import STAGE_ORDER
+from hmpo.pipeline.sidecar import file_sha256
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.summary import build_info, build_report
+from hmpo.pipeline.worker import FAILED, Task, UnitResult, commit
 
 
 class JobLocked(RuntimeError):
@@ -172,7 +172,7 @@ def run_job(
             # Nothing was built: an empty index must not replace the product.
             job.kept_info = _restore_info(out)
         elif "folds" in job.results:
-            # A run over some sequences keeps the product's others (pipeline.product).
+            # A run over some sequences keeps the product's others (hmpo.pipeline.product).
             carried = carry_over(ctx, job.results)
             job.results, job.warnings = carried.results, [*job.warnings, *carried.warnings]
             job.info = build_info(ctx, job.results)

@@ -19,9 +19,9 @@ import os
 from pathlib import Path
 
 from hmpo.atomic import atomic_write_json
-from manifests.layout import manifest_path, sidecar_path
-from manifests.schema import SCHEMA_VERSION
-from pipeline.versions import sha256_json
+from hmpo.manifests.layout import manifest_path, sidecar_path
+from hmpo.manifests.schema import SCHEMA_VERSION
+from hmpo.pipeline.versions import sha256_json
 
 # 2: the sidecar holds its own sha256. Format-1 sidecars cannot be checked, so their units
 # are redone (to the same Parquet bytes) rather than trusted.

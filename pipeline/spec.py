@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from pipeline.motion import MotionParams
+from hmpo.pipeline.motion import MotionParams
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class JobSpec:
     # The head-camera origin that stands for the dataset's colour camera.
     camera_stream: str = "link"
     force: bool = False
-    # Deal every sequence's fold again instead of keeping the product's (pipeline.folds).
+    # Deal every sequence's fold again instead of keeping the product's (hmpo.pipeline.folds).
     reassign_folds: bool = False
 
     def identity(self) -> tuple:

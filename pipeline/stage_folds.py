@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from manifests.schema import N_FOLDS, stage_schema
-from pipeline.context import Context
-from pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
-from pipeline.versions import sha256_json
+from hmpo.manifests.schema import N_FOLDS, stage_schema
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
+from hmpo.pipeline.versions import sha256_json
 
 
 class FoldsStage(Stage):
@@ -16,7 +16,7 @@ class FoldsStage(Stage):
 
     name = "folds"
     inputs = ("index", "robot", "occlusion")
-    modules = ("pipeline.stage_folds", "pipeline.folds")
+    modules = ("hmpo.pipeline.stage_folds", "hmpo.pipeline.folds")
 
     def params(self, ctx: Context) -> dict:
         return {"dataset": ctx.spec.dataset, "n_folds": N_FOLDS, "seed": int(ctx.spec.seed)}

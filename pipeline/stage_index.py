@@ -13,13 +13,13 @@ import hashlib
 import numpy as np
 import pyarrow as pa
 
-from loaders import Sequence
-from manifests.parquet import table_bytes
-from manifests.schema import stage_schema
-from pipeline.arrow import nested, strings
-from pipeline.context import Context
-from pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput
-from pipeline.versions import canonical_json
+from hmpo.loaders import Sequence
+from hmpo.manifests.parquet import table_bytes
+from hmpo.manifests.schema import stage_schema
+from hmpo.pipeline.arrow import nested, strings
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput
+from hmpo.pipeline.versions import canonical_json
 
 
 def sequence_table(seq: Sequence, n_joints: int) -> pa.Table:
@@ -69,7 +69,7 @@ class IndexStage(Stage):
     """Reads one sequence through the dataset's reader."""
 
     name = "index"
-    modules = ("loaders", "pipeline.stage_index", "pipeline.arrow")
+    modules = ("hmpo.loaders", "hmpo.pipeline.stage_index", "hmpo.pipeline.arrow")
 
     def params(self, ctx: Context) -> dict:
         return {

@@ -2,7 +2,7 @@
 
 Two rows per frame: the original (no robot) and the augmented one. Each gets its joint
 states, hidden count, action kind, original and final label, confidence and the future
-visibility at 0.5 ... 3.0 s (rules in :mod:`pipeline.labels`).
+visibility at 0.5 ... 3.0 s (rules in :mod:`hmpo.pipeline.labels`).
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ from collections import Counter
 import numpy as np
 import pyarrow as pa
 
-from manifests.schema import FUTURE_OFFSETS_S, N_ROBOT_JOINTS, OCCLUDED, stage_schema
-from pipeline import labels as rules
-from pipeline.arrow import nested, strings, to_numpy
-from pipeline.context import Context
-from pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
-from pipeline.versions import sha256_json
+from hmpo.manifests.schema import FUTURE_OFFSETS_S, N_ROBOT_JOINTS, OCCLUDED, stage_schema
+from hmpo.pipeline import labels as rules
+from hmpo.pipeline.arrow import nested, strings, to_numpy
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
+from hmpo.pipeline.versions import sha256_json
 
 UNLABELLED = "(unlabelled)"
 
@@ -34,12 +34,12 @@ class OcclusionStage(Stage):
     name = "occlusion"
     inputs = ("index", "robot")
     modules = (
-        "pipeline.stage_occlusion",
-        "pipeline.labels",
-        "pipeline.occlusion",
-        "pipeline.actions",
-        "pipeline.arrow",
-        "renderers",
+        "hmpo.pipeline.stage_occlusion",
+        "hmpo.pipeline.labels",
+        "hmpo.pipeline.occlusion",
+        "hmpo.pipeline.actions",
+        "hmpo.pipeline.arrow",
+        "hmpo.renderers",
         "hmpo.robot",
     )
 

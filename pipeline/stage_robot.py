@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from manifests.schema import N_ROBOT_JOINTS, stage_schema
-from pipeline import planning
-from pipeline.arrow import nested, strings, to_numpy
-from pipeline.context import Context
-from pipeline.motion import MotionFailure, plan_sequence
-from pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
-from pipeline.versions import unit_seed
+from hmpo.manifests.schema import N_ROBOT_JOINTS, stage_schema
+from hmpo.pipeline import planning
+from hmpo.pipeline.arrow import nested, strings, to_numpy
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.motion import MotionFailure, plan_sequence
+from hmpo.pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
+from hmpo.pipeline.versions import unit_seed
 
 
 class RobotStage(Stage):
@@ -20,13 +20,13 @@ class RobotStage(Stage):
     name = "robot"
     inputs = ("index",)
     modules = (
-        "pipeline.stage_robot",
-        "pipeline.motion",
-        "pipeline.planning",
-        "pipeline.occlusion",
-        "pipeline.arrow",
-        "planner",
-        "renderers",
+        "hmpo.pipeline.stage_robot",
+        "hmpo.pipeline.motion",
+        "hmpo.pipeline.planning",
+        "hmpo.pipeline.occlusion",
+        "hmpo.pipeline.arrow",
+        "hmpo.planner",
+        "hmpo.renderers",
         "hmpo.robot",
     )
 

@@ -3,7 +3,7 @@
 A stage turns one unit (one sequence) into one table. ``prepare`` returns the digest of
 the unit's inputs (and whatever it loaded to compute it, so nothing is read twice);
 ``run_unit`` makes the table. Code version (the stage's source modules), parameters and
-the input digest together form the unit's key (:mod:`pipeline.versions`).
+the input digest together form the unit's key (:mod:`hmpo.pipeline.versions`).
 """
 
 from __future__ import annotations
@@ -16,14 +16,19 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from manifests.layout import manifest_path
-from manifests.schema import ManifestError, validate_table
-from pipeline.context import Context
-from pipeline.sidecar import read_sidecar
-from pipeline.versions import code_version
+from hmpo.manifests.layout import manifest_path
+from hmpo.manifests.schema import ManifestError, validate_table
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.sidecar import read_sidecar
+from hmpo.pipeline.versions import code_version
 
 # Modules whose source every stage's output depends on.
-COMMON_MODULES = ("pipeline.stages", "pipeline.versions", "manifests.schema", "manifests.parquet")
+COMMON_MODULES = (
+    "hmpo.pipeline.stages",
+    "hmpo.pipeline.versions",
+    "hmpo.manifests.schema",
+    "hmpo.manifests.parquet",
+)
 
 
 class UnitFailure(Exception):

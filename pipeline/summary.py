@@ -9,19 +9,19 @@ from collections.abc import Iterable
 import pyarrow as pa
 
 import hmpo
-from manifests.info import INFO_VERSION
-from manifests.layout import manifest_path
-from manifests.schema import (
+from hmpo.manifests.info import INFO_VERSION
+from hmpo.manifests.layout import manifest_path
+from hmpo.manifests.schema import (
     FUTURE_OFFSETS_S,
     JOINT_STATE_NAMES,
     N_FOLDS,
     SCHEMA_VERSION,
     column_types,
 )
-from pipeline.context import Context
-from pipeline.folds import FOLD_METHOD, frames_per_fold
-from pipeline.registry import STAGE_ORDER, get_stage
-from pipeline.worker import FAILED, UnitResult
+from hmpo.pipeline.context import Context
+from hmpo.pipeline.folds import FOLD_METHOD, frames_per_fold
+from hmpo.pipeline.registry import STAGE_ORDER, get_stage
+from hmpo.pipeline.worker import FAILED, UnitResult
 
 
 def _ok(results: dict[str, list[UnitResult]], stage: str) -> dict[str, UnitResult]:
@@ -68,7 +68,7 @@ def counts(ctx: Context, results: dict[str, list[UnitResult]]) -> dict:
 
 
 def build_info(ctx: Context, results: dict[str, list[UnitResult]]) -> dict:
-    """The dataset-level metadata of the product (see :mod:`manifests.info`)."""
+    """The dataset-level metadata of the product (see :mod:`hmpo.manifests.info`)."""
     from hmpo.robot import load_fetch
 
     spec, reader, js = ctx.spec, ctx.reader, ctx.joint_set

@@ -1,7 +1,7 @@
 """Small skeleton-only datasets in the Watch-n-Patch layout, for tests and benchmarks.
 
 A person walks across the camera's view 2-3.5 m away, stops and "reads" for a while,
-written through :class:`loaders.formats.watchnpatch.WatchNPatchWriter` without images (the
+written through :class:`hmpo.loaders.formats.watchnpatch.WatchNPatchWriter` without images (the
 pipeline never reads images). Deterministic per seed.
 """
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH, PinholeCamera
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.loaders.sequence import TRACKED, Sequence
+from hmpo.planner.scenes import synthetic_walker
 from hmpo.robot import load_fetch
 from hmpo.skeletons import KINECT_V2
-from loaders.formats.watchnpatch import WatchNPatchWriter
-from loaders.sequence import TRACKED, Sequence
-from planner.scenes import synthetic_walker
 
 CLASSES = ["reading", "walking", "leave-office", "fetch-book"]
 SMALL_COLOUR = WATCHNPATCH_COLOUR.scaled(1 / 6)

@@ -24,16 +24,16 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from hmpo.atomic import unwritable
-from loaders import DatasetFormatError
-from manifests.layout import manifest_path
-from manifests.parquet import manifest_bytes, write_manifest_bytes
-from manifests.schema import SCHEMA_VERSION, ManifestError
-from pipeline.context import context_for
-from pipeline.registry import get_stage
-from pipeline.sidecar import complete, remove_incomplete, write_sidecar
-from pipeline.spec import JobSpec
-from pipeline.stages import UnitFailure
-from pipeline.versions import sha256_json, unit_key
+from hmpo.loaders import DatasetFormatError
+from hmpo.manifests.layout import manifest_path
+from hmpo.manifests.parquet import manifest_bytes, write_manifest_bytes
+from hmpo.manifests.schema import SCHEMA_VERSION, ManifestError
+from hmpo.pipeline.context import context_for
+from hmpo.pipeline.registry import get_stage
+from hmpo.pipeline.sidecar import complete, remove_incomplete, write_sidecar
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.stages import UnitFailure
+from hmpo.pipeline.versions import sha256_json, unit_key
 
 DONE, SKIPPED, FAILED = "done", "skipped", "failed"
 

@@ -19,9 +19,9 @@ Modules, one job each:
 Typical use::
 
     from hmpo.robot import load_fetch
-    from planner.kinematics import ArmModel
-    from planner.scenes import make_scene, synthetic_walker
-    from planner.simulate import run_episode
+    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.scenes import make_scene, synthetic_walker
+    from hmpo.planner.simulate import run_episode
 
     model = ArmModel(load_fetch())
     scene = make_scene(0, 0, model, *synthetic_walker())

@@ -45,7 +45,7 @@ class PlannerConfig:
     # Occlusion is evaluated on every ``occlusion_stride``-th cost sample (it is the costliest
     # term and changes slowly along the trajectory).
     occlusion_stride: int = 3
-    # Optimiser: "lbfgs" (planner.solver, default) or "scipy" (L-BFGS-B, for comparison);
+    # Optimiser: "lbfgs" (hmpo.planner.solver, default) or "scipy" (L-BFGS-B, for comparison);
     # cost-evaluation budgets for the first plan and for each warm-started replan.
     solver: str = "lbfgs"
     max_evals_initial: int = 150

@@ -2,9 +2,9 @@
 
 Collision terms work on sampled arm-box poses and return their value plus a per-sample,
 per-box pose gradient (``wrench`` (S, B, 6): translation part, rotation part), which
-:meth:`planner.kinematics.ArmModel.joint_grad` maps to joints. Time integrals
+:meth:`hmpo.planner.kinematics.ArmModel.joint_grad` maps to joints. Time integrals
 ``(1/T) int ... dt`` are trapezoid sums with the sample weights ``sample_w`` (summing to 1).
-Values are unweighted; :class:`planner.optimizer.Objective` applies the config's weights.
+Values are unweighted; :class:`hmpo.planner.optimizer.Objective` applies the config's weights.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ def static_collision_cost(
 ) -> tuple[float, np.ndarray]:
     """(1/T) int sum_i sum_j depth(B_i(t), O_j)^2 dt with exact SAT penetration depths.
 
-    ``obstacles`` is a :class:`planner.geometry.Boxes` (already inflated by any margin);
+    ``obstacles`` is a :class:`hmpo.planner.geometry.Boxes` (already inflated by any margin);
     ``allowed`` (B, O) masks pairs to check. Returns (value, wrench (S, B, 6)); ``wrench`` is
     accumulated into when given.
     """

@@ -2,14 +2,14 @@
 
 At ``t = 0`` the loop asks ``perceive`` for a prediction and plans the whole task; then every
 ``config.replan_period`` it perceives again and re-optimises the rest of the plan
-(:class:`~planner.optimizer.Replanner`), until less than one period is left. ``perceive`` is
+(:class:`~hmpo.planner.optimizer.Replanner`), until less than one period is left. ``perceive`` is
 called as ``perceive(t_now, executed)`` where ``executed`` is the trajectory the arm has
 followed so far (planning joints; before ``t = 0`` and at ``t_now`` it gives the start pose
 and the current configuration, as :meth:`Trajectory.at` clamps), so a perceiver can render
 the head camera's view of every past frame with the arm where it really was. It returns a
-:class:`~planner.human.HumanPrediction` in base_link.
+:class:`~hmpo.planner.human.HumanPrediction` in base_link.
 
-The true human is never seen here: :func:`planner.simulate.run_episode` and the closed-loop
+The true human is never seen here: :func:`hmpo.planner.simulate.run_episode` and the closed-loop
 evaluation (``closedloop/``) measure the executed trajectory against it afterwards.
 """
 

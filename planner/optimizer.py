@@ -2,9 +2,9 @@
 
 :class:`Objective` is ``sum_i w_i C_i(Q)`` as a function of the interior waypoint positions,
 with its analytic gradient: the sampled configurations are linear in the waypoints
-(:class:`planner.trajectory.SplineBasis`), the collision terms give per-box pose gradients,
+(:class:`hmpo.planner.trajectory.SplineBasis`), the collision terms give per-box pose gradients,
 and the link Jacobians map those to joints. :class:`Planner` minimises it with the projected,
-smoothness-preconditioned L-BFGS of :mod:`planner.solver` (``solver="scipy"`` selects scipy's
+smoothness-preconditioned L-BFGS of :mod:`hmpo.planner.solver` (``solver="scipy"`` selects scipy's
 L-BFGS-B for comparison): waypoint position limits are bounds, position/velocity limits on
 the cost samples a penalty, and the result is then verified exactly (per-segment extrema).
 :class:`Replanner` runs the incremental loop: every ``replan_period`` (0.5 s), while the

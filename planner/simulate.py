@@ -2,7 +2,7 @@
 
 Every ``replan_period`` the loop asks a predictor for the human's next 3 s (6 points, 0.5 s
 apart) given what the head camera sees now (joints the arm hides are reported as not
-visible), replans (:func:`planner.loop.run_loop`), and finally certifies the executed trajectory against the *true* human.
+visible), replans (:func:`hmpo.planner.loop.run_loop`), and finally certifies the executed trajectory against the *true* human.
 The predictor is a callable ``(t_now, hidden (J,) bool) -> HumanPrediction``; the default is
 the scene human's constant-velocity stand-in, and the closed-loop evaluation plugs in the
 learned one.

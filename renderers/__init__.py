@@ -14,26 +14,26 @@ colour and depth), the robot mask and per-link ids, and per-joint occlusion of t
   :func:`depth_to_u8` (image views of float depth).
 - :class:`TinyRendererReference` -- pybullet's TinyRenderer on the full meshes with matrices
   derived from a :class:`~hmpo.camera.PinholeCamera`: the reference of tests and benchmarks.
-- ``renderers.preview`` -- ``hmpo preview``, a PNG contact sheet of rendered frames.
+- ``hmpo.renderers.preview`` -- ``hmpo preview``, a PNG contact sheet of rendered frames.
 
 The hot loop is a numba z-buffer rasterizer (``raster.py``) over chunked meshes
 (``mesh.py``), with compositing and occlusion kernels beside it; OpenCV does the bulk copies.
 """
 
-from renderers.compositing import (
+from hmpo.renderers.compositing import (
     DEFAULT_BACKGROUND_DEPTH,
     FrameRender,
     composite,
     depth_to_u8,
     depth_to_u16,
 )
-from renderers.layer import MeshRasterizer, RobotLayer
-from renderers.mesh import MeshPart, PackedMesh
-from renderers.occlusion import JointState, joint_occlusion
-from renderers.reference import TinyRendererReference
-from renderers.renderer import RobotRenderer
-from renderers.roi import Roi
-from renderers.sampling import sample_arm_in_view
+from hmpo.renderers.layer import MeshRasterizer, RobotLayer
+from hmpo.renderers.mesh import MeshPart, PackedMesh
+from hmpo.renderers.occlusion import JointState, joint_occlusion
+from hmpo.renderers.reference import TinyRendererReference
+from hmpo.renderers.renderer import RobotRenderer
+from hmpo.renderers.roi import Roi
+from hmpo.renderers.sampling import sample_arm_in_view
 
 __all__ = [
     "DEFAULT_BACKGROUND_DEPTH",

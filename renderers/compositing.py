@@ -42,7 +42,7 @@ class FrameRender:
     robot. Depth stream (the depth layer's camera): ``depth`` (Hd, Wd) float32 metres, per-pixel
     minimum of scene and robot (0 stays 0 where no robot: missing); ``occlusion_depth`` the
     robot alone with ``background_depth`` elsewhere. ``joint_states`` (J,) int8 of
-    :class:`renderers.occlusion.JointState` when a skeleton was given.
+    :class:`hmpo.renderers.occlusion.JointState` when a skeleton was given.
     """
 
     colour: np.ndarray

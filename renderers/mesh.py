@@ -70,7 +70,7 @@ def _sphere(v: np.ndarray) -> np.ndarray:
 
 
 class PackedMesh:
-    """Parts packed for :func:`renderers.raster.rasterize` (read-only after construction)."""
+    """Parts packed for :func:`hmpo.renderers.raster.rasterize` (read-only after construction)."""
 
     def __init__(self, parts: Sequence[MeshPart], max_chunk_faces: int = MAX_CHUNK_FACES) -> None:
         if not parts:

@@ -43,7 +43,7 @@ OCCLUDED_BGR = (40, 40, 230)
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hmpo preview", description=__doc__.splitlines()[0])
-    p.add_argument("--dataset", default="demo", help="reader name (loaders.get_reader)")
+    p.add_argument("--dataset", default="demo", help="reader name (hmpo.loaders.get_reader)")
     p.add_argument("--root", default="data/demo", help="dataset root")
     p.add_argument("--out", default="runs/preview.png", help="PNG to write")
     p.add_argument("--frames", type=int, default=4, help="rows of the sheet")
@@ -243,7 +243,7 @@ def build_sheet(
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from loaders import get_reader
+    from hmpo.loaders.base import get_reader
 
     try:
         reader = get_reader(args.dataset, args.root)

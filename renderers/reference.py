@@ -94,7 +94,7 @@ def tiny_render(
 class TinyRendererReference:
     """The Fetch drawn by TinyRenderer from ``robot.urdf_path`` (full meshes, URDF colours).
 
-    Same interface as :meth:`renderers.RobotRenderer.render_layer`. One pybullet DIRECT client
+    Same interface as :meth:`hmpo.renderers.RobotRenderer.render_layer`. One pybullet DIRECT client
     per process, opened lazily; pickling keeps only the parameters.
     """
 

@@ -56,7 +56,7 @@ class RobotRenderer:
     (colour optical frame from ``base_link``) overrides that.
 
     ``detail`` picks the meshes: ``"low"``, ``"fine"`` (default) or ``"full"`` (see
-    :mod:`renderers.robot_adapter` for the speed/accuracy trade-off).
+    :mod:`hmpo.renderers.robot_adapter` for the speed/accuracy trade-off).
 
     Built lazily on first use in each process (robot, packed meshes, compiled kernels) and
     pickled as its parameters only, so a DataLoader worker rebuilds its own. Not thread safe:

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+from hmpo.loaders.formats.common import mat_bytes
+from hmpo.loaders.formats.occlusion_mocap import OcclusionMocapWriter
+from hmpo.loaders.formats.utkinect import UTKinectWriter
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.loaders.sequence import NOT_TRACKED, TRACKED, Sequence
 from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP, JointSet
-from loaders.formats.common import mat_bytes
-from loaders.formats.occlusion_mocap import OcclusionMocapWriter
-from loaders.formats.utkinect import UTKinectWriter
-from loaders.formats.watchnpatch import WatchNPatchWriter
-from loaders.sequence import NOT_TRACKED, TRACKED, Sequence
 
 # Small cameras keep the Watch-n-Patch fixtures fast; they also exercise hmpo_cameras.json.
 SMALL_WNP_COLOUR = WATCHNPATCH_COLOUR.scaled(1 / 30)

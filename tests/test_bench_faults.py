@@ -17,8 +17,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench import bench_faults  # noqa: E402
 from bench.bench_faults import KINDS, Case, Kind, run_kinds  # noqa: E402
-from manifests import load_info, write_info  # noqa: E402
-from manifests.layout import manifest_path  # noqa: E402
+from hmpo.manifests import load_info, write_info  # noqa: E402
+from hmpo.manifests.layout import manifest_path  # noqa: E402
 
 REAL = ["bom_in_label_file", "truncated_jpeg", "checkpoint_bit_flip"]
 

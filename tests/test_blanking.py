@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from models.ablation import (
+from hmpo.models.ablation import (
     BLANK_VALUES,
     blank_batch,
     blank_features,
@@ -15,13 +15,13 @@ from models.ablation import (
     blanked_batches,
     blanked_summary,
 )
-from models.batches import CachedBatches
-from models.config import load_config
-from models.data import collate
-from models.features import META_KEYS, SampleStore
-from models.synthetic import SyntheticOcclusionDataset
-from models.train import build_encoder, build_model
-from models.variants import IMAGE_CHANNELS
+from hmpo.models.batches import CachedBatches
+from hmpo.models.config import load_config
+from hmpo.models.data import collate
+from hmpo.models.features import META_KEYS, SampleStore
+from hmpo.models.synthetic import SyntheticOcclusionDataset
+from hmpo.models.train import build_encoder, build_model
+from hmpo.models.variants import IMAGE_CHANNELS
 
 N = 12
 
@@ -139,7 +139,7 @@ def _net(label: str, err3: float, drop3: float | None) -> dict:
     [((0.5, 2.0), "reproduced"), ((0.5, -0.1), "not reproduced"), ((0.5, None), "not measured")],
 )
 def test_blanking_check_takes_the_smallest_drop_and_the_verdict_rule(drops, expected):
-    from models.report import blanking_table, blanking_worse
+    from hmpo.models.report import blanking_table, blanking_worse
 
     models = {"baseline": _net("Baseline", 50.0, drops[0]), "hmpo": _net("HMPO", 40.0, drops[1])}
     models["ekf"] = {"kind": "baseline", "label": "EKF", "err_cm_3s_mean": 90.0}

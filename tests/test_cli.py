@@ -46,8 +46,8 @@ def test_a_closed_output_pipe_is_not_a_traceback(tmp_path):
 def test_an_unknown_reader_parameter_is_named(tmp_path, capsys):
     import pytest
 
-    from loaders.base import get_reader
-    from pipeline.cli import main as augment_main
+    from hmpo.loaders.base import get_reader
+    from hmpo.pipeline.cli import main as augment_main
 
     with pytest.raises(ValueError, match="no parameter nosuch; its parameters: .*strict_labels"):
         get_reader("utkinect", tmp_path, nosuch=1)

@@ -14,8 +14,8 @@ import pytest
 import torch
 from dataset_fixtures import build_utkinect
 
-from closedloop.configs import BY_NAME, get_configs
-from closedloop.metrics import (
+from hmpo.closedloop.configs import BY_NAME, get_configs
+from hmpo.closedloop.metrics import (
     ActionTargets,
     action_hits,
     detour,
@@ -27,7 +27,7 @@ from closedloop.metrics import (
     time_to_goal,
     truth_at,
 )
-from closedloop.perception import (
+from hmpo.closedloop.perception import (
     HeadCamera,
     OraclePerception,
     Perception,
@@ -35,24 +35,24 @@ from closedloop.perception import (
     network_predictor,
     occlusion_probe,
 )
-from closedloop.report import EKF_FAMILY, finite_or_none, stronger_ekf
-from closedloop.report import claims as loop_claims
-from closedloop.report import claims_text as loop_claims_text
-from closedloop.run import Predictors, perception_for
-from closedloop.tasks import make_tasks
+from hmpo.closedloop.report import EKF_FAMILY, finite_or_none, stronger_ekf
+from hmpo.closedloop.report import claims as loop_claims
+from hmpo.closedloop.report import claims_text as loop_claims_text
+from hmpo.closedloop.run import Predictors, perception_for
+from hmpo.closedloop.tasks import make_tasks
 from hmpo.demo.build import build_demo_dataset
+from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.models.baselines import SkeletonTree, zero_velocity
+from hmpo.models.config import load_config
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.planner.human import HumanPrediction
+from hmpo.planner.kinematics import ArmModel
+from hmpo.planner.loop import run_loop
+from hmpo.planner.trajectory import Trajectory
+from hmpo.renderers import JointState
 from hmpo.robot import load_fetch
 from hmpo.robot.ik import solve_arm_ik
-from loaders.dataset import OcclusionDataset
-from models.baselines import SkeletonTree, zero_velocity
-from models.config import load_config
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from planner.human import HumanPrediction
-from planner.kinematics import ArmModel
-from planner.loop import run_loop
-from planner.trajectory import Trajectory
-from renderers import JointState
 
 REPO = Path(__file__).resolve().parents[1]
 V, H, X = JointState.VISIBLE, JointState.OCCLUDED, JointState.OUTSIDE
@@ -291,7 +291,7 @@ def test_oracle_loop_measures_zero_prediction_error(world):
 
 
 def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
-    from closedloop.cli import main
+    from hmpo.closedloop.cli import main
 
     out = world["base"] / "plan_eval"
     args = [
@@ -365,7 +365,7 @@ def test_unknown_configuration_is_named():
 
 def test_plan_eval_on_a_utkinect_dataset(tmp_path):
     """Any augmented dataset: UTKinect-Action3D's layout, 20 Kinect v1 joints, 640x480."""
-    from closedloop.cli import main
+    from hmpo.closedloop.cli import main
 
     root = tmp_path / "utkinect"
     build_utkinect(root, names=("s01_e01", "s02_e01", "s03_e01"), n=400, images=True)
@@ -427,7 +427,7 @@ def test_tuned_ekf_of_a_fold_never_reads_that_fold(world):
 
 
 def test_plan_eval_runs_the_tuned_ekf_and_checks_the_stronger_member(world):
-    from closedloop.cli import main
+    from hmpo.closedloop.cli import main
 
     out = world["base"] / "plan_eval_ekf"
     names = ["hmpo", "baseline_planner_ekf", "baseline_planner_ekf_tuned"]
@@ -501,7 +501,7 @@ def test_workers_and_the_evaluations_tuning_change_no_result(world):
     configurations and the tuned EKF taken from the evaluation's results.json give the very
     tasks and episodes of a serial run that perceives every cycle and tunes by itself (only
     wall times differ)."""
-    from closedloop.run import plan_eval
+    from hmpo.closedloop.run import plan_eval
 
     base = world["base"]
     names = ["hmpo", "hmpo_fixed_radius", "baseline_planner_ekf_tuned"]

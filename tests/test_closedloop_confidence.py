@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from closedloop.configs import BY_NAME
-from closedloop.metrics import (
+from hmpo.closedloop.configs import BY_NAME
+from hmpo.closedloop.metrics import (
     bootstrap_mean_ci,
     bootstrap_rng,
     confidence_spread,
@@ -18,7 +18,7 @@ from closedloop.metrics import (
     paired_differences,
     spread,
 )
-from closedloop.report import (
+from hmpo.closedloop.report import (
     ABLATION_RULE,
     ablation_effects,
     ablation_table,
@@ -26,10 +26,10 @@ from closedloop.report import (
     finite_or_none,
     spread_table,
 )
-from closedloop.run import summarize
+from hmpo.closedloop.run import summarize
 from hmpo.demo_report import claims_table
-from planner.human import HumanPrediction
-from renderers import JointState
+from hmpo.planner.human import HumanPrediction
+from hmpo.renderers import JointState
 
 V, H, X = JointState.VISIBLE, JointState.OCCLUDED, JointState.OUTSIDE
 
@@ -265,8 +265,8 @@ class _Counting:
 
 
 def test_shared_perception_computes_one_answer_per_input():
-    from closedloop.run import SharedPerception
-    from planner.trajectory import Trajectory
+    from hmpo.closedloop.run import SharedPerception
+    from hmpo.planner.trajectory import Trajectory
 
     def still(v):
         q = np.full((2, 3), float(v))

@@ -18,16 +18,16 @@ import torch
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from hmpo.demo.build import build_demo_dataset
-from loaders import get_reader
-from loaders.dataset import BACKGROUND_DEPTH, CHANNELS, IGNORE_INDEX, OcclusionDataset
-from loaders.dataset_prerender import prerender
-from manifests import load_info, read_manifest, write_info, write_manifest
-from manifests.layout import manifest_path
-from manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE
-from pipeline.labels import future_frames
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from renderers import Roi
+from hmpo.loaders import get_reader
+from hmpo.loaders.dataset import BACKGROUND_DEPTH, CHANNELS, IGNORE_INDEX, OcclusionDataset
+from hmpo.loaders.dataset_prerender import prerender
+from hmpo.manifests import load_info, read_manifest, write_info, write_manifest
+from hmpo.manifests.layout import manifest_path
+from hmpo.manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE
+from hmpo.pipeline.labels import future_frames
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.renderers import Roi
 
 FPS = 5.0
 S = 224
@@ -368,7 +368,9 @@ def test_pickles_small_without_process_state(ds):
 
 
 def test_import_loaders_stays_light():
-    code = "import sys, loaders; assert 'torch' not in sys.modules; loaders.OcclusionDataset"
+    code = (
+        "import sys, hmpo.loaders; assert 'torch' not in sys.modules; hmpo.loaders.OcclusionDataset"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

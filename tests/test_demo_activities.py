@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hmpo.demo import activities, body, mocap, retarget, scene, sensor
+from hmpo.loaders.sequence import INFERRED, TRACKED
 from hmpo.skeletons import KINECT_V2
-from loaders.sequence import INFERRED, TRACKED
 
 
 @pytest.fixture(scope="module")

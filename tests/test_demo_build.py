@@ -11,7 +11,7 @@ import pytest
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
 from hmpo.demo import build, scene
 from hmpo.demo.choreography import CLIPS
-from loaders import INFERRED, TRACKED, get_reader
+from hmpo.loaders import INFERRED, TRACKED, get_reader
 
 TINY = {"n_sequences": 2, "seconds": 4.0, "fps": 5.0, "scale": 0.1, "seed": 3}
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from models.checkpoint import (
+from hmpo.models.checkpoint import (
     CHECKPOINT,
     PREVIOUS,
     find_checkpoint,
@@ -20,8 +20,8 @@ from models.checkpoint import (
     save_checkpoint,
     sha_path,
 )
-from models.config import load_config
-from models.train import train_run
+from hmpo.models.config import load_config
+from hmpo.models.train import train_run
 
 WEIGHTS = torch.arange(4096, dtype=torch.float32)
 

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch
 
-from loaders import DatasetFormatError, get_reader
-from loaders.inspect import inspect_dataset
-from loaders.inspect import main as inspect_main
-from manifests import read_manifest
-from pipeline.cli import main as augment_main
+from hmpo.loaders import DatasetFormatError, get_reader
+from hmpo.loaders.inspect import inspect_dataset
+from hmpo.loaders.inspect import main as inspect_main
+from hmpo.manifests import read_manifest
+from hmpo.pipeline.cli import main as augment_main
 
 SEQ = "s01_e01"
 FRAMES = [100, 102, 104, 106, 108, 110, 112, 118]
@@ -182,7 +182,7 @@ def wnp(tmp_path):
 
 
 def no_depth_variable(path) -> None:
-    from loaders.formats.common import mat_bytes
+    from hmpo.loaders.formats.common import mat_bytes
 
     path.write_bytes(mat_bytes({"dep": np.zeros((2, 2))}))
 
@@ -259,7 +259,7 @@ def mocap(tmp_path):
 
 
 def eight_bit(path) -> None:
-    from loaders.formats.common import encode_image
+    from hmpo.loaders.formats.common import encode_image
 
     path.write_bytes(encode_image(np.zeros((24, 32, 3), np.uint8), ".png"))
 

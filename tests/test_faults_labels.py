@@ -10,14 +10,14 @@ import shutil
 import pytest
 from dataset_fixtures import build_utkinect
 
-from loaders.formats.utkinect_labels import parse_action_labels
-from loaders.inspect import inspect_dataset
-from manifests import ManifestError, load_info, read_manifest, write_info
-from manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
-from pipeline.cli import main
-from pipeline.fingerprint import product_digests
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
+from hmpo.loaders.formats.utkinect_labels import parse_action_labels
+from hmpo.loaders.inspect import inspect_dataset
+from hmpo.manifests import ManifestError, load_info, read_manifest, write_info
+from hmpo.manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
+from hmpo.pipeline.cli import main
+from hmpo.pipeline.fingerprint import product_digests
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
 
 NAMES = ["s01_e01", "s01_e02"]
 STAGES = ("index", "robot", "occlusion", "folds")
@@ -155,7 +155,7 @@ def test_a_run_where_every_unit_failed_keeps_the_good_info_json(copy, capsys):
 
 
 def test_an_empty_product_is_a_manifest_error(copy):
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
     _, out = copy
     info = load_info(out)

@@ -12,14 +12,14 @@ import shutil
 
 import pytest
 
-from manifests import load_info
-from manifests.layout import PREVIOUS_INFO_FILE, sidecar_path
-from pipeline.cli import main
-from pipeline.fingerprint import product_digests
-from pipeline.runner import run_job
-from pipeline.sidecar import SELF_SHA_FIELD
-from pipeline.spec import JobSpec
-from pipeline.synthetic import build_dataset
+from hmpo.manifests import load_info
+from hmpo.manifests.layout import PREVIOUS_INFO_FILE, sidecar_path
+from hmpo.pipeline.cli import main
+from hmpo.pipeline.fingerprint import product_digests
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.sidecar import SELF_SHA_FIELD
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import build_dataset
 
 STAGES = ("index", "robot", "occlusion", "folds")
 

@@ -18,15 +18,15 @@ from pathlib import Path
 import pytest
 
 from hmpo import cli
-from hmpo.cli import Interrupted, stop_on_signals
-from manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
-from pipeline.fingerprint import product_digests
-from pipeline.orphans import children, session_processes, wait_for_session_end
-from pipeline.runner import run_job
-from pipeline.sidecar import complete
-from pipeline.spec import JobSpec
-from pipeline.synthetic import build_dataset
-from pipeline.worker import Task, commit, execute
+from hmpo.command import Interrupted, stop_on_signals
+from hmpo.manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
+from hmpo.pipeline.fingerprint import product_digests
+from hmpo.pipeline.orphans import children, session_processes, wait_for_session_end
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.sidecar import complete
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import build_dataset
+from hmpo.pipeline.worker import Task, commit, execute
 
 REPO = Path(__file__).resolve().parents[1]
 GONE_WITHIN_S = 5.0

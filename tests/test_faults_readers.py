@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch, write_body_mat
 
-from loaders import get_reader
-from loaders.inspect import main as inspect_main
-from manifests import load_info
-from pipeline.cli import main as augment_main
+from hmpo.loaders import get_reader
+from hmpo.loaders.inspect import main as inspect_main
+from hmpo.manifests import load_info
+from hmpo.pipeline.cli import main as augment_main
 
 NAMES = ["s01_e01", "s01_e02"]
 # The fixture's 16 frames: 3 unlabelled, 8 walk (106-124), 5 sitDown (126-138).
@@ -147,7 +147,7 @@ def test_an_empty_joints_file_fails_its_sequence_by_name(tmp_path, capsys, text)
 
 
 def test_an_empty_ground_truth_or_body_file_is_an_error_naming_it(tmp_path):
-    from loaders import DatasetFormatError
+    from hmpo.loaders import DatasetFormatError
 
     build_mocap(tmp_path / "mocap", images=False)
     (tmp_path / "mocap" / MOCAP / "groundTruth.txt").write_text("\n\n")

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from dataset_fixtures import colour_images, depth_images, utkinect_sequence
 
-from loaders.base import get_reader
-from loaders.data_root import DATA_ROOT_ENV
-from loaders.dataset import OcclusionDataset
-from loaders.formats.utkinect import UTKinectWriter
-from manifests import ManifestError, load_info, read_manifest, write_info
-from manifests.layout import REPORT_FILE, manifest_path, sidecar_path
-from pipeline.cli import main
-from pipeline.folds import assign_folds
+from hmpo.loaders.base import get_reader
+from hmpo.loaders.data_root import DATA_ROOT_ENV
+from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.loaders.formats.utkinect import UTKinectWriter
+from hmpo.manifests import ManifestError, load_info, read_manifest, write_info
+from hmpo.manifests.layout import REPORT_FILE, manifest_path, sidecar_path
+from hmpo.pipeline.cli import main
+from hmpo.pipeline.folds import assign_folds
 
 NAMES = ["s01_e01", "s01_e02", "s02_e01"]
 STAGES = ("index", "robot", "occlusion", "folds")

@@ -18,11 +18,11 @@ from dataset_fixtures import (
     wnp_sequence,
 )
 
-from loaders import get_reader
-from loaders.formats.watchnpatch import WatchNPatchWriter
-from loaders.inspect import main as inspect_main
-from manifests import read_manifest
-from pipeline.cli import main as augment_main
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.loaders.inspect import main as inspect_main
+from hmpo.manifests import read_manifest
+from hmpo.pipeline.cli import main as augment_main
 
 SEQ = "s01_e01"
 JOINTS = f"joints/joints_{SEQ}.txt"

@@ -8,7 +8,7 @@ import scipy.io
 from dataset_fixtures import kinect_joints, write_body_mat
 
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
-from loaders.formats.common import (
+from hmpo.loaders.formats.common import (
     CAMERAS_FILE,
     atomic_write_bytes,
     load_colour_image,
@@ -19,10 +19,10 @@ from loaders.formats.common import (
     read_cameras,
     write_cameras,
 )
-from loaders.formats.mat5 import read_body
-from loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
-from loaders.formats.watchnpatch_body import read_body_file, read_body_scipy
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.formats.mat5 import read_body
+from hmpo.loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
+from hmpo.loaders.formats.watchnpatch_body import read_body_file, read_body_scipy
+from hmpo.loaders.sequence import DatasetFormatError
 
 
 def test_number_lines_accept_irregular_whitespace_crlf_blank_lines_and_nan():

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from dataset_fixtures import build_utkinect, build_watchnpatch, joints_line, kinect_joints
 
-from loaders.inspect import format_inspection, inspect_dataset, main
+from hmpo.loaders.inspect import format_inspection, inspect_dataset, main
 
 
 def test_inspect_reports_each_sequence_and_totals(tmp_path):

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from dataset_fixtures import build_mocap, colour_images, depth_images, mocap_sequence
 
-from loaders import get_reader
-from loaders.formats.common import encode_image
-from loaders.formats.occlusion_mocap import (
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.common import encode_image
+from hmpo.loaders.formats.occlusion_mocap import (
     DEFAULT_TRANSFORM_FILE,
     TRANSFORM_FILE,
     OcclusionMocapReader,
     OcclusionMocapWriter,
     default_transform,
 )
-from loaders.sequence import NOT_TRACKED, DatasetFormatError
+from hmpo.loaders.sequence import NOT_TRACKED, DatasetFormatError
 
 NAMES = ["abdallah2BodyWalk1", "abdallah2BodyWalk2"]
 

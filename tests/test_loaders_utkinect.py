@@ -12,10 +12,10 @@ from dataset_fixtures import (
 )
 
 from hmpo.camera import UTKINECT_COLOUR, UTKINECT_DEPTH, kinect_to_optical
-from loaders import get_reader
-from loaders.formats.common import CAMERAS_FILE
-from loaders.formats.utkinect import UTKinectReader, UTKinectWriter
-from loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.common import CAMERAS_FILE
+from hmpo.loaders.formats.utkinect import UTKinectReader, UTKinectWriter
+from hmpo.loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError
 
 
 def test_write_read_identity_with_images(tmp_path):

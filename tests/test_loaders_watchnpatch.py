@@ -19,11 +19,11 @@ from dataset_fixtures import (
 )
 
 from hmpo.camera import kinect_to_optical
-from loaders import get_reader
-from loaders.formats.common import mat_bytes
-from loaders.formats.mat5 import read_body
-from loaders.formats.watchnpatch import DemoReader, WatchNPatchReader, WatchNPatchWriter
-from loaders.sequence import INFERRED, NOT_TRACKED, DatasetFormatError
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.common import mat_bytes
+from hmpo.loaders.formats.mat5 import read_body
+from hmpo.loaders.formats.watchnpatch import DemoReader, WatchNPatchReader, WatchNPatchWriter
+from hmpo.loaders.sequence import INFERRED, NOT_TRACKED, DatasetFormatError
 
 NAMES = ["kitchen/data_02-00-00", "office/data_01-01-01", "office/data_01-02-03"]
 

@@ -3,13 +3,15 @@
 import hashlib
 import json
 
+import duckdb
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from hmpo.atomic import atomic_write_bytes, remove_stale_temporaries
-from manifests import (
+from hmpo.manifests import (
     SCHEMA_VERSION,
     ManifestError,
     column_types,
@@ -21,12 +23,12 @@ from manifests import (
     validate_table,
     write_manifest,
 )
-from manifests.info import write_info
-from manifests.layout import sequence_name, unit_name
-from manifests.schema import META_VERSION
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from pipeline.synthetic import build_dataset
+from hmpo.manifests.info import write_info
+from hmpo.manifests.layout import sequence_name, unit_name
+from hmpo.manifests.schema import META_VERSION
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import build_dataset
 
 
 @pytest.fixture(scope="module")
@@ -162,14 +164,12 @@ def test_read_manifest_by_stage_and_sequence(product):
 
 
 def test_readable_by_pandas(product):
-    pd = pytest.importorskip("pandas")
     df = pd.read_parquet(_first_file(product))
     assert len(df) == 20 and {"robot_q", "skeleton", "label", "fold"} <= set(df.columns)
     assert df.loc[df["augmented"], "robot_q"].map(len).eq(10).all()
 
 
 def test_readable_by_duckdb(product):
-    duckdb = pytest.importorskip("duckdb")
     pattern = str(product / "folds" / "*.parquet")
     rows = duckdb.sql(
         f"SELECT augmented, count(*) AS n, avg(confidence) AS c FROM read_parquet('{pattern}') "

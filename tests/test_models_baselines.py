@@ -8,12 +8,12 @@ import math
 
 import torch
 
+from hmpo.models.baselines import JointAngleEKF, SkeletonTree, constant_velocity, zero_velocity
+from hmpo.models.baselines.kinematics import bone_basis, forward_kinematics
+from hmpo.models.config import EKFConfig
+from hmpo.models.pose import fill_unseen
+from hmpo.models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 from hmpo.skeletons import KINECT_V2
-from models.baselines import JointAngleEKF, SkeletonTree, constant_velocity, zero_velocity
-from models.baselines.kinematics import bone_basis, forward_kinematics
-from models.config import EKFConfig
-from models.pose import fill_unseen
-from models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 
 DT = 0.2
 H = 4

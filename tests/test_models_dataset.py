@@ -9,12 +9,12 @@ import pytest
 import torch
 
 from hmpo.demo.build import build_demo_dataset
-from models.config import load_config
-from models.evaluate import evaluate
-from models.features import SampleStore
-from models.train import build_encoder, train_run
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
+from hmpo.models.config import load_config
+from hmpo.models.evaluate import evaluate
+from hmpo.models.features import SampleStore
+from hmpo.models.train import build_encoder, train_run
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,7 @@ def test_feature_cache_matches_the_dataset(manifests, tmp_path):
     config = load_config("tiny", {"data.history": 2})
     encoders = {c: build_encoder(config, c) for c in ("colour", "occlusion_depth")}
     store = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", _quiet)
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
     ds = OcclusionDataset(manifests, split="all", history=2, crop=config.data.crop)
     assert len(store) == len(ds) and store.classes == ds.classes
@@ -60,7 +60,7 @@ def test_per_frame_crops_encode_each_row_once_and_match_the_dataset(manifests, t
     encoders = {c: build_encoder(config, c) for c in ("colour", "depth")}
     log: list[str] = []
     store = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", log.append)
-    from loaders.dataset import OcclusionDataset
+    from hmpo.loaders.dataset import OcclusionDataset
 
     ds = OcclusionDataset(
         manifests, split="all", history=3, crop=config.data.crop, crop_anchor="frame"
@@ -117,7 +117,7 @@ def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
 
 
 def test_the_same_product_in_another_clone_keeps_its_caches(tmp_path):
-    from models.data import source_digest
+    from hmpo.models.data import source_digest
 
     info = {"dataset": "demo", "sequences": [{"name": "a", "frames": 3}], "root": "/x/data"}
     for name, root in (("one", "/x/data"), ("two", "/elsewhere/data")):

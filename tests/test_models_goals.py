@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 
-from models.goals import goals, goals_table
+from hmpo.models.goals import goals, goals_table
 
 HORIZONS = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from models.losses import action_loss, joint_distance_loss, occlusion_loss
-from models.metrics import (
+from hmpo.models.losses import action_loss, joint_distance_loss, occlusion_loss
+from hmpo.models.metrics import (
     accuracy,
     error_distance,
     occluded_frames,

@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from models.config import load_config
-from models.network import HMPONet
-from models.resnet import ResNet18, load_torchvision_weights
-from models.synthetic import SyntheticOcclusionDataset
-from models.train import build_model
-from models.variants import ALL_CHANNELS, VARIANTS, get_variant
+from hmpo.models.config import load_config
+from hmpo.models.network import HMPONet
+from hmpo.models.resnet import ResNet18, load_torchvision_weights
+from hmpo.models.synthetic import SyntheticOcclusionDataset
+from hmpo.models.train import build_model
+from hmpo.models.variants import ALL_CHANNELS, VARIANTS, get_variant
 
 # A sample of torchvision.models.resnet18().state_dict() keys, written down by hand.
 TORCHVISION_KEYS = (

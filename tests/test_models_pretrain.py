@@ -10,12 +10,18 @@ import pytest
 import torch
 
 from hmpo.demo.build import build_demo_dataset
-from models.config import load_config
-from models.features import SampleStore
-from models.pretrain import LeakError, check_disjoint, load_pretrained, pretrain, sequence_digests
-from models.train import build_encoder
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
+from hmpo.models.config import load_config
+from hmpo.models.features import SampleStore
+from hmpo.models.pretrain import (
+    LeakError,
+    check_disjoint,
+    load_pretrained,
+    pretrain,
+    sequence_digests,
+)
+from hmpo.models.train import build_encoder
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
 
 
 def _manifests(base, seed: int) -> str:
@@ -113,7 +119,7 @@ def test_the_pretraining_split_never_overlaps_an_evaluated_source(sources, weigh
 
 
 def test_thumbnails_are_area_averages_in_the_dataset_units():
-    from models.pretrain import THUMBNAIL, thumbnails
+    from hmpo.models.pretrain import THUMBNAIL, thumbnails
 
     colour = torch.zeros(2, 3, 16, 16, dtype=torch.uint8)
     colour[1, :, :8] = 255  # the top half white

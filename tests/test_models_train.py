@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from models.checkpoint import CHECKPOINT, load_checkpoint
-from models.config import load_config
-from models.evaluate import evaluate
-from models.train import train_run
-from models.variants import VARIANTS
+from hmpo.models.checkpoint import CHECKPOINT, load_checkpoint
+from hmpo.models.config import load_config
+from hmpo.models.evaluate import evaluate
+from hmpo.models.train import train_run
+from hmpo.models.variants import VARIANTS
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = "synthetic:60"
@@ -98,7 +98,7 @@ def test_torchrun_two_cpu_processes(tmp_path, variant):
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
     cmd = [
         sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-        "-m", "models.train", "--manifests", "synthetic:40", "--config", "tiny",
+        "-m", "hmpo.models.train", "--manifests", "synthetic:40", "--config", "tiny",
         "--variant", variant, "--device", "cpu", "--out", str(tmp_path / "ddp"),
         "--cache-dir", str(tmp_path / "cache"), "--set", "train.epochs=2",
     ]  # fmt: skip

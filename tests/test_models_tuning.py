@@ -12,20 +12,20 @@ import numpy as np
 import pytest
 import torch
 
-from closedloop.report import claims as loop_claims
-from closedloop.report import claims_text as loop_claims_text
+from hmpo.closedloop.report import claims as loop_claims
+from hmpo.closedloop.report import claims_text as loop_claims_text
 from hmpo.demo_report import claims_table, write_demo_report
+from hmpo.models.baselines import SkeletonTree, predict_baseline, tune_baseline, zero_velocity
+from hmpo.models.baselines.extrapolation import constant_velocity, rate_integral
+from hmpo.models.baselines.tuning import TunedBaseline
+from hmpo.models.config import EKFConfig, TuningConfig, load_config
+from hmpo.models.evaluate import training_folds, tune_baselines
+from hmpo.models.features import SampleStore
+from hmpo.models.losses import joint_valid_mask
+from hmpo.models.metrics import CM, error_distance
+from hmpo.models.report import VERDICT_RULE, claims, claims_text, verdict
+from hmpo.models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 from hmpo.reference import PAPER
-from models.baselines import SkeletonTree, predict_baseline, tune_baseline, zero_velocity
-from models.baselines.extrapolation import constant_velocity, rate_integral
-from models.baselines.tuning import TunedBaseline
-from models.config import EKFConfig, TuningConfig, load_config
-from models.evaluate import training_folds, tune_baselines
-from models.features import SampleStore
-from models.losses import joint_valid_mask
-from models.metrics import CM, error_distance
-from models.report import VERDICT_RULE, claims, claims_text, verdict
-from models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 
 DT = 0.2
 H = 4
@@ -270,7 +270,7 @@ def test_damped_extrapolation_limits():
 
 
 def test_eval_models_filter_runs_baselines_alone_and_records_the_tuning(tmp_path):
-    from models.evaluate import main
+    from hmpo.models.evaluate import main
 
     out, train = tmp_path / "eval", tmp_path / "train"
     argv = ["--manifests", "synthetic:60", "--config", "tiny", "--out", str(out),

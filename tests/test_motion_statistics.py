@@ -11,18 +11,18 @@ import pytest
 from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch
 
 import hmpo.demo.build
-from hmpo.reference import REAL_MOTION
-from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP
-from loaders import get_reader
-from loaders.inspect import main as inspect_main
-from loaders.motion import (
+from hmpo.loaders import get_reader
+from hmpo.loaders.inspect import main as inspect_main
+from hmpo.loaders.motion import (
     HORIZONS,
     compare_motion,
     motion_statistics,
     motion_table,
     root_index,
 )
-from loaders.sequence import TRACKED, Sequence
+from hmpo.loaders.sequence import TRACKED, Sequence
+from hmpo.reference import REAL_MOTION
+from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP
 
 
 def make_sequence(skeleton, timestamps, joint_set=KINECT_V1) -> Sequence:

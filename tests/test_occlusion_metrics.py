@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models.metrics import brier_skill, hidden_rate, occlusion_auc, occlusion_scores
+from hmpo.models.metrics import brier_skill, hidden_rate, occlusion_auc, occlusion_scores
 
 
 def test_auc_perfect_reversed_ties_and_one_class():

@@ -4,13 +4,11 @@ import json
 
 import cv2
 import numpy as np
-import pytest
 
-from manifests import load_info, read_manifest
-from pipeline.cli import main
-from pipeline.contact_sheet import pick_rows
-
-build = pytest.importorskip("hmpo.demo.build")
+from hmpo.demo import build
+from hmpo.manifests import load_info, read_manifest
+from hmpo.pipeline.cli import main
+from hmpo.pipeline.contact_sheet import pick_rows
 
 
 def test_augment_the_demo_and_draw_a_contact_sheet(tmp_path, capsys):

@@ -8,19 +8,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import manifests.parquet
-from loaders.formats.watchnpatch import WatchNPatchWriter
-from manifests import load_info, read_manifest
-from manifests.layout import manifest_path, sidecar_path
-from pipeline import stage_robot
-from pipeline.cli import main
-from pipeline.executors import LocalExecutor
-from pipeline.motion import MotionFailure, MotionParams
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from pipeline.synthetic import CLASSES, SMALL_COLOUR, SMALL_DEPTH, build_dataset, walking_sequence
-from pipeline.versions import unit_seed
-from pipeline.worker import Task, UnitResult
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.manifests import load_info, parquet, read_manifest
+from hmpo.manifests.layout import manifest_path, sidecar_path
+from hmpo.pipeline import stage_robot
+from hmpo.pipeline.cli import main
+from hmpo.pipeline.executors import LocalExecutor
+from hmpo.pipeline.motion import MotionFailure, MotionParams
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import (
+    CLASSES,
+    SMALL_COLOUR,
+    SMALL_DEPTH,
+    build_dataset,
+    walking_sequence,
+)
+from hmpo.pipeline.versions import unit_seed
+from hmpo.pipeline.worker import Task, UnitResult
 
 STAGES = ("index", "robot", "occlusion", "folds")
 
@@ -120,7 +125,7 @@ def test_a_person_on_top_of_the_robot_is_a_planner_failure(tmp_path):
 
 def test_a_crash_while_writing_leaves_no_half_written_file(raw, tmp_path, monkeypatch):
     root, names = raw
-    real = manifests.parquet.atomic_write_bytes
+    real = parquet.atomic_write_bytes
 
     def crash(path, data):
         if "occlusion" in str(path):
@@ -128,7 +133,7 @@ def test_a_crash_while_writing_leaves_no_half_written_file(raw, tmp_path, monkey
             raise OSError("disk full")
         return real(path, data)
 
-    monkeypatch.setattr(manifests.parquet, "atomic_write_bytes", crash)
+    monkeypatch.setattr(parquet, "atomic_write_bytes", crash)
     out = tmp_path / "out"
     job = run_job(JobSpec("watchnpatch", str(root), str(out)), executor="serial")
     failed = [r for r in job.results["occlusion"] if r.status == "failed"]
@@ -149,7 +154,7 @@ def exit_on_second(task: Task) -> UnitResult:
 
 
 def test_a_dying_worker_fails_only_its_unit(monkeypatch):
-    import pipeline.executors as executors
+    from hmpo.pipeline import executors
 
     monkeypatch.setattr(executors, "execute", exit_on_second)
     pool = LocalExecutor(workers=2)

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from hmpo.manifests.schema import OCCLUDED, OUTSIDE, VISIBLE
+from hmpo.pipeline import labels as rules
+from hmpo.pipeline.actions import ActionKinds
+from hmpo.pipeline.folds import assign_folds, frames_per_fold
 from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP
-from manifests.schema import OCCLUDED, OUTSIDE, VISIBLE
-from pipeline import labels as rules
-from pipeline.actions import ActionKinds
-from pipeline.folds import assign_folds, frames_per_fold
 
 V, OC, X = VISIBLE, OCCLUDED, OUTSIDE
 

@@ -2,10 +2,10 @@
 
 import pytest
 
-from pipeline.fingerprint import product_digests
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from pipeline.synthetic import build_dataset
+from hmpo.pipeline.fingerprint import product_digests
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import build_dataset
 
 ray = pytest.importorskip("ray")
 

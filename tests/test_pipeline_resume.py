@@ -11,15 +11,21 @@ from pathlib import Path
 
 import pytest
 
-from loaders.formats.watchnpatch import WatchNPatchWriter
-from manifests.layout import manifest_path, sidecar_path
-from pipeline import runner
-from pipeline.executors import SerialExecutor
-from pipeline.fingerprint import product_digests
-from pipeline.motion import MotionParams
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from pipeline.synthetic import CLASSES, SMALL_COLOUR, SMALL_DEPTH, build_dataset, walking_sequence
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.manifests.layout import manifest_path, sidecar_path
+from hmpo.pipeline import runner
+from hmpo.pipeline.executors import SerialExecutor
+from hmpo.pipeline.fingerprint import product_digests
+from hmpo.pipeline.motion import MotionParams
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import (
+    CLASSES,
+    SMALL_COLOUR,
+    SMALL_DEPTH,
+    build_dataset,
+    walking_sequence,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 STAGES = ("index", "robot", "occlusion", "folds")
@@ -144,7 +150,7 @@ def test_result_order_does_not_change_the_product(raw, tmp_path, monkeypatch):
 
 def _augment(root: Path, out: Path) -> list[str]:
     return [
-        sys.executable, "-m", "pipeline.cli", "--dataset", "watchnpatch", "--root", str(root),
+        sys.executable, "-m", "hmpo.pipeline.cli", "--dataset", "watchnpatch", "--root", str(root),
         "--out", str(out), "--workers", "2", "--no-progress",
     ]  # fmt: skip
 

@@ -5,17 +5,17 @@ import json
 import numpy as np
 import pytest
 
+from hmpo.loaders import get_reader
+from hmpo.manifests import load_info, read_manifest
+from hmpo.manifests.layout import manifest_path, sidecar_path
+from hmpo.manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE, VISIBLE
+from hmpo.pipeline import labels as rules
+from hmpo.pipeline.actions import ActionKinds
+from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
+from hmpo.pipeline.synthetic import build_dataset
 from hmpo.robot import load_fetch
 from hmpo.skeletons import KINECT_V2
-from loaders import get_reader
-from manifests import load_info, read_manifest
-from manifests.layout import manifest_path, sidecar_path
-from manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE, VISIBLE
-from pipeline import labels as rules
-from pipeline.actions import ActionKinds
-from pipeline.runner import run_job
-from pipeline.spec import JobSpec
-from pipeline.synthetic import build_dataset
 
 
 @pytest.fixture(scope="module")

@@ -5,26 +5,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.config import PlannerConfig
-from planner.costs import human_collision_cost, static_collision_cost
-from planner.geometry import Boxes
-from planner.human import HumanPrediction, capsule_radius
-from planner.occlusion import joint_weights, occlusion_cost
+from hmpo.planner.config import PlannerConfig
+from hmpo.planner.costs import human_collision_cost, static_collision_cost
+from hmpo.planner.geometry import Boxes
+from hmpo.planner.human import HumanPrediction, capsule_radius
+from hmpo.planner.occlusion import joint_weights, occlusion_cost
 
 I3 = np.eye(3)
 
 
 @pytest.fixture(scope="module")
 def robot_model():
+    from hmpo.planner.kinematics import ArmModel
     from hmpo.robot import load_fetch
-    from planner.kinematics import ArmModel
 
     return ArmModel(load_fetch())
 
 
 @pytest.fixture(scope="module")
 def occlusion_scene_fixture(robot_model):
-    from planner.scenes import occlusion_scene
+    from hmpo.planner.scenes import occlusion_scene
 
     return occlusion_scene(robot_model)
 
@@ -119,8 +119,8 @@ def test_occlusion_gradient_matches_finite_differences():
 
 
 def test_objective_gradient_matches_finite_differences(robot_model, occlusion_scene_fixture):
-    from planner.optimizer import Objective, Planner
-    from planner.trajectory import spline_basis, straight_line
+    from hmpo.planner.optimizer import Objective, Planner
+    from hmpo.planner.trajectory import spline_basis, straight_line
 
     scene = occlusion_scene_fixture
     planner = Planner(robot_model, scene.obstacles, scene.reference, PlannerConfig())

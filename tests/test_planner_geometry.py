@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.geometry import Boxes, box_box, rotation_about, segment_box
+from hmpo.planner.geometry import Boxes, box_box, rotation_about, segment_box
 
 I3 = np.eye(3)
 H = np.array([0.1, 0.1, 0.1])
@@ -128,7 +128,7 @@ def test_boxes_inflate_and_corners():
 
 
 def test_slab_prefilter_never_rejects_a_near_segment():
-    from planner.geometry import segment_near_box
+    from hmpo.planner.geometry import segment_near_box
 
     rng = np.random.default_rng(5)
     rejected = 0

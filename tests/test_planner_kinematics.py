@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.geometry import rotation_about
+from hmpo.planner.geometry import rotation_about
 
 
 @pytest.fixture(scope="module")
 def model():
+    from hmpo.planner.kinematics import ArmModel
     from hmpo.robot import load_fetch
-    from planner.kinematics import ArmModel
 
     return ArmModel(load_fetch())
 

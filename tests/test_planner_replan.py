@@ -5,22 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.config import PlannerConfig
-from planner.geometry import Boxes
-from planner.human import HumanPrediction
+from hmpo.planner.config import PlannerConfig
+from hmpo.planner.geometry import Boxes
+from hmpo.planner.human import HumanPrediction
 
 
 @pytest.fixture(scope="module")
 def model():
+    from hmpo.planner.kinematics import ArmModel
     from hmpo.robot import load_fetch
-    from planner.kinematics import ArmModel
 
     return ArmModel(load_fetch())
 
 
 @pytest.fixture(scope="module")
 def occ_scene(model):
-    from planner.scenes import occlusion_scene
+    from hmpo.planner.scenes import occlusion_scene
 
     return occlusion_scene(model)
 
@@ -32,13 +32,13 @@ def _blob(times, centre, bones=((0, 1),)):
 
 
 def _gripper(model, ref, q):
-    from planner.simulate import gripper_position
+    from hmpo.planner.simulate import gripper_position
 
     return gripper_position(model, ref, q)
 
 
 def test_velocity_limits_hold_on_dense_samples_where_the_initial_guess_breaks_them(model):
-    from planner.optimizer import Planner
+    from hmpo.planner.optimizer import Planner
 
     robot = model.robot
     ref = np.array(robot.default_pose)
@@ -59,7 +59,7 @@ def test_velocity_limits_hold_on_dense_samples_where_the_initial_guess_breaks_th
 
 
 def test_a_moving_obstacle_forces_the_trajectory_to_change(model, occ_scene):
-    from planner.optimizer import Planner, Replanner
+    from hmpo.planner.optimizer import Planner, Replanner
 
     scene = occ_scene
     cfg = PlannerConfig(use_occlusion=False)
@@ -77,7 +77,7 @@ def test_a_moving_obstacle_forces_the_trajectory_to_change(model, occ_scene):
     t = np.linspace(cfg.commit, scene.duration, 50)
     assert np.abs(changed.at(t)[0] - first.at(t)[0]).max() > 0.05
     # The new plan clears the capsule the old one went through.
-    from planner.geometry import segment_box
+    from hmpo.planner.geometry import segment_box
 
     def clearance(traj):
         p = model.box_poses(traj.at(np.array([t_hit]))[0], scene.reference)
@@ -96,8 +96,8 @@ def test_a_moving_obstacle_forces_the_trajectory_to_change(model, occ_scene):
 
 
 def test_baseline_configuration_drops_occlusion_and_fixes_the_radius(model, occ_scene):
-    from planner.optimizer import Objective, Planner
-    from planner.trajectory import spline_basis
+    from hmpo.planner.optimizer import Objective, Planner
+    from hmpo.planner.trajectory import spline_basis
 
     scene = occ_scene
     pred = scene.human.constant_velocity_prediction(1.0, visible=np.arange(25) % 2 == 0)
@@ -119,7 +119,7 @@ def test_baseline_configuration_drops_occlusion_and_fixes_the_radius(model, occ_
 
 
 def test_occlusion_aware_planner_sees_more_of_the_person_than_baseline(model, occ_scene):
-    from planner.simulate import run_episode
+    from hmpo.planner.simulate import run_episode
 
     aware = run_episode(occ_scene, model, PlannerConfig())
     base = run_episode(occ_scene, model, PlannerConfig.baseline())
@@ -132,7 +132,7 @@ def test_occlusion_aware_planner_sees_more_of_the_person_than_baseline(model, oc
 
 
 def test_goal_from_a_gripper_position_through_ik(model, occ_scene):
-    from planner.optimizer import Planner, Replanner
+    from hmpo.planner.optimizer import Planner, Replanner
 
     scene = occ_scene
     planner = Planner(model, scene.obstacles, scene.reference, PlannerConfig.baseline())

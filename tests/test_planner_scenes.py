@@ -5,29 +5,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.config import PlannerConfig
-from planner.geometry import Boxes
-from planner.trajectory import Trajectory
+from hmpo.planner.config import PlannerConfig
+from hmpo.planner.geometry import Boxes
+from hmpo.planner.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")
 def model():
+    from hmpo.planner.kinematics import ArmModel
     from hmpo.robot import load_fetch
-    from planner.kinematics import ArmModel
 
     return ArmModel(load_fetch())
 
 
 @pytest.fixture(scope="module")
 def walker():
-    from planner.scenes import synthetic_walker
+    from hmpo.planner.scenes import synthetic_walker
 
     return synthetic_walker(seconds=10.0)
 
 
 def test_scenes_are_reproducible_from_seed_and_index(model, walker):
-    from planner.scenes import SceneParams, make_scene
-    from planner.simulate import gripper_position
+    from hmpo.planner.scenes import SceneParams, make_scene
+    from hmpo.planner.simulate import gripper_position
 
     params = SceneParams(second_table_prob=1.0)
     a = make_scene(3, 5, model, *walker, params=params)
@@ -44,7 +44,7 @@ def test_scenes_are_reproducible_from_seed_and_index(model, walker):
     assert gripper_position(model, a.reference, a.q_goal)[0] == pytest.approx(a.goal_xyz, abs=1e-3)
     # The start is above the first table's top and clear of every obstacle.
     assert a.start_xyz[2] > 2 * a.obstacles.half_extents[0, 2]
-    from planner.checks import check_trajectory
+    from hmpo.planner.checks import check_trajectory
 
     hold = Trajectory(np.array([0.0, 1.0]), np.vstack([a.q_start] * 2), np.zeros((2, 7)))
     allowed = np.ones((len(model.box_half), 3), dtype=np.bool_)
@@ -53,7 +53,7 @@ def test_scenes_are_reproducible_from_seed_and_index(model, walker):
 
 
 def test_camera_frame_skeletons_map_through_the_head_camera(model, walker):
-    from planner.scenes import SceneParams, make_scene
+    from hmpo.planner.scenes import SceneParams, make_scene
 
     joints, ts = walker
     # Same camera in both: the dataset camera (torso down, head pitched 5 deg down).
@@ -71,7 +71,7 @@ def test_camera_frame_skeletons_map_through_the_head_camera(model, walker):
 
 
 def test_dense_check_catches_a_thin_wall_between_coarse_samples(model):
-    from planner.checks import check_trajectory
+    from hmpo.planner.checks import check_trajectory
 
     ref = np.array(model.robot.default_pose)
     q0 = np.array([-1.2, 0.0, 0.0, 0.5, 0.0, 0.5, 0.0])
@@ -93,8 +93,8 @@ def test_dense_check_catches_a_thin_wall_between_coarse_samples(model):
 
 
 def test_closed_loop_episode_succeeds_and_replans_fast_enough(model, walker):
-    from planner.scenes import SceneParams, make_scene
-    from planner.simulate import run_episode
+    from hmpo.planner.scenes import SceneParams, make_scene
+    from hmpo.planner.simulate import run_episode
 
     scene = make_scene(0, 2, model, *walker, params=SceneParams(second_table_prob=1.0))
     ep = run_episode(scene, model, PlannerConfig())
@@ -105,9 +105,9 @@ def test_closed_loop_episode_succeeds_and_replans_fast_enough(model, walker):
 
 
 def test_plots_are_written(model, tmp_path):
-    from planner.plots import joint_view, occlusion_view, top_view
-    from planner.scenes import occlusion_scene
-    from planner.simulate import run_episode
+    from hmpo.planner.plots import joint_view, occlusion_view, top_view
+    from hmpo.planner.scenes import occlusion_scene
+    from hmpo.planner.simulate import run_episode
 
     scene = occlusion_scene(model)
     ep = run_episode(scene, model, PlannerConfig.baseline())

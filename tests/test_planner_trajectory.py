@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.costs import limit_cost, smoothness_cost
-from planner.trajectory import Trajectory, spline_basis, straight_line
+from hmpo.planner.costs import limit_cost, smoothness_cost
+from hmpo.planner.trajectory import Trajectory, spline_basis, straight_line
 
 
 def _random_traj(rng, n=6, M=3, T=3.0):
@@ -119,7 +119,7 @@ def test_straight_line_starts_and_ends_at_rest():
 
 
 def test_projected_lbfgs_finds_a_bounded_quadratic_minimum_within_budget():
-    from planner.solver import minimize_lbfgs
+    from hmpo.planner.solver import minimize_lbfgs
 
     rng = np.random.default_rng(7)
     A = rng.normal(size=(6, 6))

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from models.config import load_config
-from models.data import make_dataset
-from models.probe import feature_probes, probe_targets
+from hmpo.models.config import load_config
+from hmpo.models.data import make_dataset
+from hmpo.models.probe import feature_probes, probe_targets
 
 
 def _features(n: int = 250, f: int = 12, seed: int = 0):

@@ -12,7 +12,7 @@ from hmpo.camera import (
     UTKINECT_DEPTH,
     PinholeCamera,
 )
-from renderers import (
+from hmpo.renderers import (
     JointState,
     RobotLayer,
     RobotRenderer,
@@ -24,7 +24,7 @@ from renderers import (
     joint_occlusion,
     sample_arm_in_view,
 )
-from renderers.synthetic import synthetic_colour, synthetic_depth
+from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
 
 
 class CubeRobot:

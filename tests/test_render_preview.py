@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from renderers import preview
+from hmpo.renderers import preview
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import pytest
 import trimesh
 
 from hmpo.camera import UTKINECT_COLOUR, PinholeCamera
-from renderers.layer import MeshRasterizer, frustum_side_planes
-from renderers.mesh import MeshPart, PackedMesh, is_closed_outward
-from renderers.roi import Roi
+from hmpo.renderers.layer import MeshRasterizer, frustum_side_planes
+from hmpo.renderers.mesh import MeshPart, PackedMesh, is_closed_outward
+from hmpo.renderers.roi import Roi
 
 CAMERA = PinholeCamera(640, 480, 470.0, 470.0, 332.516, 289.056)
 

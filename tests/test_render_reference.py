@@ -5,8 +5,8 @@ import pybullet as pb
 import pytest
 
 from hmpo.camera import UTKINECT_COLOUR, WATCHNPATCH_DEPTH, PinholeCamera
-from renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
-from renderers.reference import linearize_depth, opengl_projection, tiny_render
+from hmpo.renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
+from hmpo.renderers.reference import linearize_depth, opengl_projection, tiny_render
 
 CAMERA = PinholeCamera(640, 480, 470.0, 470.0, 332.516, 289.056)
 

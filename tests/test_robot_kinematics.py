@@ -7,7 +7,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 import pytest
+import yourdfpy
 
 from hmpo.robot import JOINT_NAMES, FetchRobot, load_fetch
 from hmpo.robot.bullet import set_joint_positions
@@ -76,7 +78,6 @@ def test_link_names_and_shapes(robot, configs):
 
 
 def test_fk_matches_yourdfpy(robot, configs):
-    yourdfpy = pytest.importorskip("yourdfpy")
     root = rtbdata_xacro_dir()
     T = robot.fk(configs)
     checked = set()
@@ -104,7 +105,6 @@ def test_fk_matches_yourdfpy(robot, configs):
 
 
 def test_fk_matches_pybullet(robot, configs):
-    pb = pytest.importorskip("pybullet")
     client = pb.connect(pb.DIRECT)
     try:
         body = pb.loadURDF(str(robot.urdf_path), useFixedBase=True, physicsClientId=client)

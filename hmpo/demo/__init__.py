@@ -1,7 +1,7 @@
 """The embedded demo dataset: a person going about a room -> 25-joint skeletons -> rendered frames.
 
 ``build_demo_dataset(root)`` (or ``hmpo demo-data``) writes a small
-Watch-n-Patch-layout dataset that ``loaders.get_reader("demo", root)`` reads.
+Watch-n-Patch-layout dataset that ``hmpo.loaders.get_reader("demo", root)`` reads.
 One module per step: :mod:`~hmpo.demo.mocap` (clips and forward kinematics),
 :mod:`~hmpo.demo.retarget` (humanoid links -> Kinect v2 joints),
 :mod:`~hmpo.demo.body` (procedural poses: arm IK, folding legs),

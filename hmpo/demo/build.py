@@ -1,9 +1,9 @@
 """Build the embedded demo dataset: ``hmpo demo-data`` and :func:`build_demo_dataset`.
 
 The result is a Watch-n-Patch dataset (one scene, ``office``) written through
-:class:`loaders.formats.watchnpatch.WatchNPatchWriter` at a reduced
+:class:`hmpo.loaders.formats.watchnpatch.WatchNPatchWriter` at a reduced
 resolution, with the cameras in ``hmpo_cameras.json``; read it back with
-``loaders.get_reader("demo", root)``. Each sequence is one person (a
+``hmpo.loaders.get_reader("demo", root)``. Each sequence is one person (a
 DeepMimic humanoid dressed as capsules) going about the room for ``seconds``
 at ``fps``: walking between places and doing activities at them, about half
 of the time across the table from the robot and within the Fetch arm's reach,
@@ -48,8 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpo.loaders.sequence import INFERRED, TRACKED, Sequence
 from hmpo.skeletons import KINECT_V2
-from loaders.sequence import INFERRED, TRACKED, Sequence
 
 SCENE = "office"
 MARKER = "hmpo_demo.json"
@@ -71,18 +71,16 @@ def split_test_names(n_sequences: int) -> list[str]:
 
 def code_version() -> str:
     """Hash of everything that decides the bytes written: this package, the writer, libraries."""
-    import loaders.formats.common
-    import loaders.formats.watchnpatch
-    import loaders.formats.watchnpatch_body
+    from hmpo.loaders.formats import common, watchnpatch, watchnpatch_body
 
     h = hashlib.sha256()
     files = sorted(Path(__file__).parent.glob("*.py"))
     files += [
         Path(m.__file__)
         for m in (
-            loaders.formats.common,
-            loaders.formats.watchnpatch,
-            loaders.formats.watchnpatch_body,
+            common,
+            watchnpatch,
+            watchnpatch_body,
         )
     ]
     files.append(Path(__file__).parents[1] / "camera.py")
@@ -184,7 +182,7 @@ def generate_sequence(
     )
     if root is not None:
         from hmpo.demo.choreography import CLIPS
-        from loaders.formats.watchnpatch import WatchNPatchWriter
+        from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
 
         renderer.person.set_appearance(Appearance.random(np.random.default_rng([seed, index, 1])))
         frames_rgbd = [

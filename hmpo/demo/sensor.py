@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hmpo.loaders.sequence import INFERRED
 from hmpo.skeletons import KINECT_V2
-from loaders.sequence import INFERRED
 
 FRAME_CORRELATION = 0.3
 INFERRED_FACTOR = 2.0

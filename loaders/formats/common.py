@@ -1,6 +1,6 @@
 """Helpers shared by the format modules: number-line parsing, images, MAT files, cameras.
 
-Every failure here raises :class:`~loaders.sequence.DatasetFormatError` naming
+Every failure here raises :class:`~hmpo.loaders.sequence.DatasetFormatError` naming
 the file (and line), so that a reader never surfaces a bare OpenCV or SciPy error.
 """
 
@@ -20,7 +20,7 @@ import scipy.io
 
 from hmpo.atomic import atomic_write_bytes as shared_atomic_write_bytes
 from hmpo.camera import PinholeCamera
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.sequence import DatasetFormatError
 
 CAMERAS_FILE = "hmpo_cameras.json"
 

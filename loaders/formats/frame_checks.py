@@ -13,8 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from loaders.formats.image_checks import check_image
-from loaders.sequence import QuarantinedFrame
+from hmpo.loaders.formats.image_checks import check_image
+from hmpo.loaders.sequence import QuarantinedFrame
 
 # float64 holds every integer up to 2**53 exactly; a parsed frame number beyond is not exact.
 MAX_FRAME_NUMBER = 2**53

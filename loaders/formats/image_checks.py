@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.sequence import DatasetFormatError
 
 _JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -24,9 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from hmpo.camera import OCCLUSION_MOCAP_COLOUR, OCCLUSION_MOCAP_DEPTH, PinholeCamera
-from hmpo.skeletons import OCCLUSION_MOCAP
-from loaders.base import MAX_DISTANCE_M, DatasetReader, positive, register_reader
-from loaders.formats.common import (
+from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, positive, register_reader
+from hmpo.loaders.formats.common import (
     atomic_write_bytes,
     atomic_write_text,
     check_count,
@@ -40,8 +39,15 @@ from loaders.formats.common import (
     writable_frame_numbers,
     write_cameras,
 )
-from loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
-from loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
+from hmpo.loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
+from hmpo.loaders.sequence import (
+    NOT_TRACKED,
+    TRACKED,
+    DatasetFormatError,
+    QuarantinedFrame,
+    Sequence,
+)
+from hmpo.skeletons import OCCLUSION_MOCAP
 
 GROUND_TRUTH = "groundTruth.txt"
 TRANSFORM_FILE = "qualisys_to_camera.json"

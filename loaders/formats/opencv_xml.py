@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from loaders.formats.common import atomic_write_text
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.formats.common import atomic_write_text
+from hmpo.loaders.sequence import DatasetFormatError
 
 # OpenCV's one-letter depth codes.
 _DT = {

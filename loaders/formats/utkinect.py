@@ -24,9 +24,8 @@ from hmpo.camera import (
     kinect_to_optical,
     optical_to_kinect,
 )
-from hmpo.skeletons import KINECT_V1
-from loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
-from loaders.formats.common import (
+from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
+from hmpo.loaders.formats.common import (
     atomic_write_bytes,
     atomic_write_text,
     check_count,
@@ -39,7 +38,7 @@ from loaders.formats.common import (
     writable_frame_numbers,
     write_cameras,
 )
-from loaders.formats.frame_checks import (
+from hmpo.loaders.formats.frame_checks import (
     MAX_FRAME_NUMBER,
     coordinate_detail,
     frame_number_problems,
@@ -48,9 +47,16 @@ from loaders.formats.frame_checks import (
     order_detail,
     screen_images,
 )
-from loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
-from loaders.formats.utkinect_labels import LabelBlock, paint_segments, parse_action_labels
-from loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
+from hmpo.loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
+from hmpo.loaders.formats.utkinect_labels import LabelBlock, paint_segments, parse_action_labels
+from hmpo.loaders.sequence import (
+    NOT_TRACKED,
+    TRACKED,
+    DatasetFormatError,
+    QuarantinedFrame,
+    Sequence,
+)
+from hmpo.skeletons import KINECT_V1
 
 LABEL_FILE = "actionLabel.txt"
 N_COLUMNS = 1 + 3 * KINECT_V1.n_joints
@@ -74,7 +80,7 @@ class UTKinectReader(DatasetReader):
     - ``strict_labels`` (default False): a label block for a sequence without a
       joints file (a partial copy) is ignored and reported by :meth:`dataset_warnings`;
       True makes it a DatasetFormatError naming the file and line.
-    - ``max_distance_m``, ``verify_images``: see :class:`~loaders.base.DatasetReader`.
+    - ``max_distance_m``, ``verify_images``: see :class:`~hmpo.loaders.base.DatasetReader`.
 
     Joints lines with the wrong number of values or a non-number are quarantined
     (``too_few_values``, ``too_many_values``, ``non_numeric``), as are lines whose
@@ -84,7 +90,7 @@ class UTKinectReader(DatasetReader):
     farther than ``max_distance_m`` (``impossible_coordinates``). Repeats of the
     previous frame number are dropped and counted in ``duplicates_dropped``. A
     frame whose image fails its check is quarantined with the image's reason
-    (:mod:`loaders.formats.image_checks`), and so are the frames of a label segment
+    (:mod:`hmpo.loaders.formats.image_checks`), and so are the frames of a label segment
     whose label is not UTF-8 (``undecodable_label``). A joint that is all zeros or NaN
     is missing (NaN, NOT_TRACKED); every other joint is TRACKED (the format has no
     tracking state). An empty joints file is a DatasetFormatError. Skeletons are taken
@@ -92,7 +98,7 @@ class UTKinectReader(DatasetReader):
     the hand-tuned colour intrinsics project them onto the person (``depth_to_colour``
     is exposed for callers).
 
-    Labels (:mod:`loaders.formats.utkinect_labels`): boundaries snap to the nearest
+    Labels (:mod:`hmpo.loaders.formats.utkinect_labels`): boundaries snap to the nearest
     existing frame inside the segment, ``NaN NaN`` segments are skipped and counted,
     and on an overlap the later-starting segment wins; all are counted in ``notes``.
     """

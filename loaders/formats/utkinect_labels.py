@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.sequence import DatasetFormatError
 
 # What ``bytes.decode(errors="replace")`` puts where a byte is not UTF-8.
 UNDECODABLE = "\ufffd"

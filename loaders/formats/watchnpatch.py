@@ -29,9 +29,8 @@ from hmpo.camera import (
     kinect_to_optical,
     optical_to_kinect,
 )
-from hmpo.skeletons import KINECT_V2
-from loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
-from loaders.formats.common import (
+from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
+from hmpo.loaders.formats.common import (
     atomic_write_bytes,
     cell_strings,
     cellstr,
@@ -45,9 +44,10 @@ from loaders.formats.common import (
     read_cameras,
     write_cameras,
 )
-from loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
-from loaders.formats.watchnpatch_body import build_body, read_body_file
-from loaders.sequence import NOT_TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
+from hmpo.loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
+from hmpo.loaders.formats.watchnpatch_body import build_body, read_body_file
+from hmpo.loaders.sequence import NOT_TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
+from hmpo.skeletons import KINECT_V2
 
 _NOT_SCENES = {"data_splits"}
 
@@ -69,7 +69,7 @@ class WatchNPatchReader(DatasetReader):
     - ``scenes``: scene folders to read instead of discovering them.
     - ``strict_labels`` (default True): a ``gnd.mat`` for a sequence folder that
       does not exist is a DatasetFormatError; False ignores it.
-    - ``max_distance_m``, ``verify_images``: see :class:`~loaders.base.DatasetReader`.
+    - ``max_distance_m``, ``verify_images``: see :class:`~hmpo.loaders.base.DatasetReader`.
 
     Per frame the tracked body is taken; with several, the one whose tracked
     joints are nearest (mean distance) the previous kept frame's body, or the
@@ -77,7 +77,7 @@ class WatchNPatchReader(DatasetReader):
     ``multiple_bodies_first_frame``). Frames without a tracked body are
     quarantined (``no_tracked_body``), as are frames with an infinite coordinate or a
     joint farther than ``max_distance_m`` (``impossible_coordinates``) and frames whose
-    image fails its check (:mod:`loaders.formats.image_checks`). A joint that is all
+    image fails its check (:mod:`hmpo.loaders.formats.image_checks`). A joint that is all
     zeros or NaN is NaN / NOT_TRACKED; others keep the file's position and
     ``trackingState``. A sequence without ``gnd.mat`` is unlabelled, and one warning
     (:meth:`dataset_warnings`) counts such sequences.

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from loaders.formats.common import load_mat, mat_variable
-from loaders.formats.mat5 import BodyArrays, MatLayoutError, read_body
-from loaders.sequence import DatasetFormatError
+from hmpo.loaders.formats.common import load_mat, mat_variable
+from hmpo.loaders.formats.mat5 import BodyArrays, MatLayoutError, read_body
+from hmpo.loaders.sequence import DatasetFormatError
 
 N_SLOTS = 6
 

@@ -1,7 +1,7 @@
 """Baselines on the same frames as the networks: joint-angle EKF, zero and constant velocity,
 and the training split's mean future pose (what a predictor that ignores its input scores);
 ``ekf_tuned`` and ``constant_velocity_damped``, the EKF and constant-velocity families' members
-tuned on the training folds (:mod:`models.baselines.tuning`)."""
+tuned on the training folds (:mod:`hmpo.models.baselines.tuning`)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from collections.abc import Sequence
 
 import torch
 
-from models.baselines.ekf import JointAngleEKF
-from models.baselines.extrapolation import constant_velocity, zero_velocity
-from models.baselines.kinematics import SkeletonTree
-from models.baselines.tuning import TUNED, TunedBaseline, predict_tuned, tune_baseline
-from models.config import EKFConfig
+from hmpo.models.baselines.ekf import JointAngleEKF
+from hmpo.models.baselines.extrapolation import constant_velocity, zero_velocity
+from hmpo.models.baselines.kinematics import SkeletonTree
+from hmpo.models.baselines.tuning import TUNED, TunedBaseline, predict_tuned, tune_baseline
+from hmpo.models.config import EKFConfig
 
 BASELINES: dict[str, str] = {
     "ekf": "Tracking + EKF",

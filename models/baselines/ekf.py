@@ -4,7 +4,7 @@ The paper's tracking baseline: the tracked joints of the history are filtered
 by an EKF whose motion model is linear in the joint angles, then the state is
 run forward to each horizon.
 
-Model (see :mod:`models.baselines.kinematics`):
+Model (see :mod:`hmpo.models.baselines.kinematics`):
 
 * state ``x = [r, theta, phi, r', theta', phi']``: root position, two direction
   angles per bone and their rates (``6 + 4 * n_bones`` numbers);
@@ -27,8 +27,8 @@ Model (see :mod:`models.baselines.kinematics`):
 
 The forward run from the last filtered state to each horizon is the paper's constant
 rates by default; ``decay_s`` lets the rates relax to rest with that time constant
-(:func:`models.baselines.extrapolation.rate_integral`), the tuned EKF's motion model
-(:mod:`models.baselines.tuning`); :meth:`JointAngleEKF.predict_decays` gives several
+(:func:`hmpo.models.baselines.extrapolation.rate_integral`), the tuned EKF's motion model
+(:mod:`hmpo.models.baselines.tuning`); :meth:`JointAngleEKF.predict_decays` gives several
 decays from one filter run.
 
 A skeleton translating is predicted exactly in the limit of small measurement
@@ -42,15 +42,15 @@ from collections.abc import Sequence
 
 import torch
 
-from models.baselines.extrapolation import rate_integral
-from models.baselines.kinematics import (
+from hmpo.models.baselines.extrapolation import rate_integral
+from hmpo.models.baselines.kinematics import (
     SkeletonTree,
     bone_basis,
     directions,
     forward_kinematics,
 )
-from models.config import EKFConfig
-from models.pose import fill_unseen, last_seen, observed_mask
+from hmpo.models.config import EKFConfig
+from hmpo.models.pose import fill_unseen, last_seen, observed_mask
 
 _DEFAULT_BONE_LENGTH = 0.25
 _ANGLE_STD_SEEN_FIRST = 0.05

@@ -3,7 +3,7 @@
 Both work per joint on the measured frames of the history only (hidden,
 missing and padded frames are skipped, as a tracker that lost the joint
 would). Joints never measured in the history get the mean pose moved onto the
-measured ones (:func:`models.pose.fill_unseen`).
+measured ones (:func:`hmpo.models.pose.fill_unseen`).
 
 * zero velocity: every future position is the last measured one;
 * constant velocity: a least-squares line through the measured positions
@@ -14,7 +14,7 @@ measured ones (:func:`models.pose.fill_unseen`).
   by horizon ``t`` (:func:`rate_integral`); ``decay_s = 0`` is zero velocity of the
   line's current point. :func:`blend_toward` then moves each horizon's prediction
   a share ``blend[k]`` of the way to the last measured pose (``blend = 1`` is zero
-  velocity exactly). Both are chosen on training folds (:mod:`models.baselines.tuning`).
+  velocity exactly). Both are chosen on training folds (:mod:`hmpo.models.baselines.tuning`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import torch
 
-from models.pose import fill_unseen, last_seen, observed_mask
+from hmpo.models.pose import fill_unseen, last_seen, observed_mask
 
 
 def _times(h: int, dt: float, like: torch.Tensor) -> torch.Tensor:

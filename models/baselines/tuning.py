@@ -33,12 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from models.baselines.ekf import JointAngleEKF
-from models.baselines.extrapolation import blend_toward, constant_velocity, zero_velocity
-from models.baselines.kinematics import SkeletonTree
-from models.config import EKFConfig, TuningConfig
-from models.losses import joint_valid_mask
-from models.metrics import CM, error_distance
+from hmpo.models.baselines.ekf import JointAngleEKF
+from hmpo.models.baselines.extrapolation import blend_toward, constant_velocity, zero_velocity
+from hmpo.models.baselines.kinematics import SkeletonTree
+from hmpo.models.config import EKFConfig, TuningConfig
+from hmpo.models.losses import joint_valid_mask
+from hmpo.models.metrics import CM, error_distance
 
 # Tuned baseline -> the family (the paper's member) it belongs to.
 TUNED: dict[str, str] = {"ekf_tuned": "ekf", "constant_velocity_damped": "constant_velocity"}
@@ -148,7 +148,7 @@ def tune_baseline(
     with ``skeleton``, ``skeleton_visible``, ``history_pad``, ``future_joints``, the validity
     masks) by leave-one-training-fold-out. Pass the training folds only: nothing else of the
     dataset is read."""
-    from models.batches import pose_priors
+    from hmpo.models.batches import pose_priors
 
     ekf, grid = ekf or EKFConfig(), grid or TuningConfig()
     if len(training_folds) < 2:
