@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import os
 import time
 from collections.abc import Sequence
@@ -27,6 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from hmpo.atomic import atomic_write_bytes
 from hmpo.models.config import Config
 from hmpo.models.data import (
     collate,
@@ -80,10 +82,9 @@ def encoder_digest(encoder: ImageEncoder) -> str:
 
 
 def _atomic_save(obj, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    atomic_write_bytes(path, buffer.getvalue(), durable=False)  # a cache: rebuilt if lost
 
 
 class SampleStore:

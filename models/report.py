@@ -27,6 +27,7 @@ import math
 import os
 from pathlib import Path
 
+from hmpo.atomic import atomic_write_text
 from hmpo.models.goals import goals_table
 from hmpo.models.metrics import relative_reduction
 from hmpo.reference import PAPER
@@ -436,7 +437,5 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
     for name in results["datasets"]:
         paths[f"plot_{name}"] = plot_error_vs_time(results, name, out / f"error_vs_time_{name}.png")
     paths["results"] = out / "results.json"
-    tmp = paths["results"].with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(results, indent=1))
-    os.replace(tmp, paths["results"])
+    atomic_write_text(paths["results"], json.dumps(results, indent=1))
     return paths
