@@ -24,7 +24,6 @@ Run as a script to print the table and write ``runs/bench/train.json``::
 from __future__ import annotations
 
 import json
-import os
 import resource
 import sys
 import time
@@ -129,10 +128,10 @@ def run() -> dict:
 
 if __name__ == "__main__":
     result = run()
-    out = Path("runs/bench")
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "train.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, out / "train.json")
+    from hmpo.atomic import atomic_write_text
+
+    atomic_write_text(
+        Path("runs/bench/train.json"), json.dumps(result, indent=2, sort_keys=True) + "\n"
+    )
     for key, value in result.items():
         print(f"{key:<34} {value:,.1f}" if isinstance(value, float) else f"{key:<34} {value}")

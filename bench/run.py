@@ -16,6 +16,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from hmpo.atomic import atomic_write_text
+
 GROUPS: dict[str, list[str]] = {
     "foundation": [
         "bench.bench_foundation_fk",
@@ -76,11 +78,8 @@ def run_group(group: str) -> dict:
         figures.update(importlib.import_module(module_name).run())
         print(f"  {module_name}: {time.perf_counter() - start:.1f} s", flush=True)
     figures["environment"] = _environment()
-    OUT_DIR.mkdir(parents=True, exist_ok=True)
     target = OUT_DIR / f"{group}.json"
-    temporary = target.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(figures, indent=2, sort_keys=True) + "\n")
-    os.replace(temporary, target)
+    atomic_write_text(target, json.dumps(figures, indent=2, sort_keys=True) + "\n")
     print(format_table(group, figures))
     print(f"wrote {target}")
     return figures
