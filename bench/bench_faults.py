@@ -83,7 +83,7 @@ from hmpo.manifests.layout import (  # noqa: E402
 from hmpo.pipeline.cli import main as augment_main  # noqa: E402
 from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
 from hmpo.pipeline.folds import assign_folds  # noqa: E402
-from hmpo.pipeline.orphans import children, wait_for_session_end  # noqa: E402
+from hmpo.pipeline.orphans import pool_workers, wait_for_session_end  # noqa: E402
 
 STAGES = ("index", "robot", "occlusion", "folds")
 # The columns of an original row that a fault elsewhere must not change.
@@ -705,18 +705,6 @@ def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": f"{REPO}:{path}" if path else str(REPO)}
 
 
-def _workers_of(pid: int) -> list[int]:
-    """The job's pool workers (its other child is multiprocessing's resource tracker)."""
-    found = []
-    for child in children(pid):
-        try:
-            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
-                found.append(child)
-        except OSError:
-            pass
-    return found
-
-
 def _busy(job: subprocess.Popen, out: Path, names: list[str], since_ns: int) -> bool:
     """Wait until both workers run and the robot stage committed a unit since ``since_ns``
     (others still to come): the moment a parent alone is stopped in the issue."""
@@ -724,7 +712,7 @@ def _busy(job: subprocess.Popen, out: Path, names: list[str], since_ns: int) -> 
     while time.monotonic() < deadline and job.poll() is None:
         paths = [sidecar_path(out, "robot", n) for n in names]
         fresh = sum(p.exists() and p.stat().st_mtime_ns >= since_ns for p in paths)
-        if len(_workers_of(job.pid)) == 2 and fresh >= 1:
+        if len(pool_workers(job.pid)) == 2 and fresh >= 1:
             return True
         time.sleep(0.02)
     return False

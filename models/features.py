@@ -166,13 +166,13 @@ class SampleStore:
 
     @staticmethod
     def _build(source, config, encoders, meta_path, paths, device, log) -> None:
-        channels = tuple(encoders) + ("skeleton",)
+        # Each frame has one crop in every sample that holds it: encode every manifest row
+        # once, then gather each sample's window (4x fewer renders and encodes).
+        per_frame = (
+            bool(encoders) and config.data.crop_anchor == "frame" and not is_synthetic(source)
+        )
+        channels = ("skeleton",) if per_frame else tuple(encoders) + ("skeleton",)
         ds = make_dataset(source, "all", 0, channels, config.data)
-        per_frame = bool(encoders) and getattr(ds, "crop_anchor", None) == "frame"
-        if per_frame:
-            # Each frame has one crop in every sample that holds it: encode every manifest
-            # row once, then gather each sample's window (4x fewer renders and encodes).
-            ds = make_dataset(source, "all", 0, ("skeleton",), config.data)
         meta: dict[str, list[torch.Tensor]] = {k: [] for k in META_KEYS}
         feats: dict[str, list[torch.Tensor]] = {c: [] for c in encoders}
         for enc in encoders.values():
@@ -180,7 +180,7 @@ class SampleStore:
         what = ", ".join(encoders) or "no image channel"
         log(f"features: {dataset_name(source)}: {len(ds)} samples, {what}")
         if per_frame:
-            SampleStore._collect_meta(ds, meta, config)
+            SampleStore._collect_meta(ds, meta)
             frames = make_dataset(source, "all", 0, tuple(encoders), _single_frames(config.data))
             SampleStore._encode(frames, encoders, device, None, feats, log, config)
             windows = np.stack([ds.window(int(r))[0] for r in ds.rows])
@@ -194,7 +194,7 @@ class SampleStore:
         SampleStore._write(ds, source, meta, feats, meta_path, paths)
 
     @staticmethod
-    def _collect_meta(ds, meta, config) -> None:
+    def _collect_meta(ds, meta) -> None:
         loader = DataLoader(ds, batch_size=256, shuffle=False, num_workers=0, collate_fn=collate)
         for batch in loader:
             for k in META_KEYS:

@@ -70,3 +70,16 @@ def children(pid: int) -> list[int]:
             if stat is not None and stat[1] == pid and stat[0] != "Z":
                 found.append(int(entry.name))
     return sorted(found)
+
+
+def pool_workers(pid: int) -> list[int]:
+    """Pids of the live spawned pool workers of ``pid`` (its other child is
+    multiprocessing's resource tracker)."""
+    found = []
+    for child in children(pid):
+        try:
+            if b"spawn_main" in (PROC / str(child) / "cmdline").read_bytes():
+                found.append(child)
+        except OSError:
+            pass
+    return found

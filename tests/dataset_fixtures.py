@@ -6,6 +6,7 @@ the quirks of the real files as text.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -267,3 +268,14 @@ def kinect_joints(seed: int, n_joints: int = 20) -> np.ndarray:
     """Plausible Kinect-space joints (y up, z 2-3 m)."""
     rng = np.random.default_rng(seed)
     return rng.uniform(-0.5, 0.5, (n_joints, 3)) + [0.0, 0.0, 2.5]
+
+
+def copy_built(built: Path, dest: Path) -> tuple[Path, Path]:
+    """A private copy of ``built/raw`` and of its finished product ``built/out`` in ``dest``,
+    as if built there: the copied ``info.json`` records the copy's own absolute raw root."""
+    from hmpo.manifests import load_info, write_info
+
+    shutil.copytree(built / "raw", dest / "raw")
+    shutil.copytree(built / "out", dest / "out")
+    write_info(dest / "out", {**load_info(dest / "out"), "root": str(dest / "raw")})
+    return dest / "raw", dest / "out"

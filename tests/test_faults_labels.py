@@ -5,10 +5,9 @@ an empty product, each on a two-sequence, eight-frame copy.
 """
 
 import json
-import shutil
 
 import pytest
-from dataset_fixtures import build_utkinect
+from dataset_fixtures import build_utkinect, copy_built
 
 from hmpo.loaders.formats.utkinect_labels import parse_action_labels
 from hmpo.loaders.inspect import inspect_dataset
@@ -35,11 +34,7 @@ def built(tmp_path_factory):
 @pytest.fixture
 def copy(built, tmp_path):
     """A private copy of the raw folder and of its finished product."""
-    shutil.copytree(built / "raw", tmp_path / "raw")
-    shutil.copytree(built / "out", tmp_path / "out")
-    # As if built here: info.json records the absolute raw root, that of this copy.
-    write_info(tmp_path / "out", {**load_info(tmp_path / "out"), "root": str(tmp_path / "raw")})
-    return tmp_path / "raw", tmp_path / "out"
+    return copy_built(built, tmp_path)
 
 
 def augment(root, out, *extra):

@@ -21,7 +21,7 @@ from hmpo import cli
 from hmpo.command import Interrupted, stop_on_signals
 from hmpo.manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
 from hmpo.pipeline.fingerprint import product_digests
-from hmpo.pipeline.orphans import children, session_processes, wait_for_session_end
+from hmpo.pipeline.orphans import pool_workers, session_processes, wait_for_session_end
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.sidecar import complete
 from hmpo.pipeline.spec import JobSpec
@@ -65,18 +65,6 @@ def start(root: Path, out: Path, logs: Path, *extra: str) -> subprocess.Popen:
     )  # fmt: skip
 
 
-def workers_of(job: subprocess.Popen) -> list[int]:
-    """The job's pool workers (its other child is multiprocessing's resource tracker)."""
-    found = []
-    for pid in children(job.pid):
-        try:
-            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes():
-                found.append(pid)
-        except OSError:
-            pass
-    return found
-
-
 def fresh_robot_units(out: Path, names: list[str], since_ns: int) -> int:
     paths = [sidecar_path(out, "robot", n) for n in names]
     return sum(p.exists() and p.stat().st_mtime_ns >= since_ns for p in paths)
@@ -87,7 +75,7 @@ def busy(job: subprocess.Popen, out: Path, names: list[str], since_ns: int) -> l
     still to come); returns the workers' pids."""
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and job.poll() is None:
-        workers = workers_of(job)
+        workers = pool_workers(job.pid)
         if len(workers) == 2 and fresh_robot_units(out, names, since_ns) >= 1:
             return workers
         time.sleep(0.02)
@@ -124,6 +112,15 @@ def rerun(root: Path, out: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
+def assert_quiet_then_resumes(root: Path, out: Path, reference: Path) -> None:
+    """Nobody writes into ``out`` any more, and a rerun completes to ``reference``'s bytes."""
+    state = folder_state(out)
+    time.sleep(0.5)
+    assert folder_state(out) == state
+    rerun(root, out)
+    assert hashes(out) == hashes(reference)
+
+
 def test_sigterm_to_the_parent_stops_the_workers_and_a_rerun_completes(dataset, tmp_path):
     root, names, reference = dataset
     out = tmp_path / "out"
@@ -136,11 +133,7 @@ def test_sigterm_to_the_parent_stops_the_workers_and_a_rerun_completes(dataset, 
     assert err.splitlines() == [MESSAGE.format("SIGTERM")], err
     # Not a product (no info.json), no temporary left, and nobody writes any more.
     assert not (out / "info.json").exists() and not list(out.rglob("*.tmp"))
-    state = folder_state(out)
-    time.sleep(0.5)
-    assert folder_state(out) == state
-    rerun(root, out)
-    assert hashes(out) == hashes(reference)
+    assert_quiet_then_resumes(root, out, reference)
 
 
 def test_sigint_during_a_forced_rerun_keeps_the_product(dataset, tmp_path):
@@ -172,11 +165,7 @@ def test_workers_exit_when_the_parent_is_killed(dataset, tmp_path):
     rc, seconds = signal_parent(job, signal.SIGKILL)  # no handler runs: the workers notice
     assert rc == -signal.SIGKILL and seconds < GONE_WITHIN_S
     assert not any(alive(pid) for pid in workers)
-    state = folder_state(out)
-    time.sleep(0.5)
-    assert folder_state(out) == state
-    rerun(root, out)
-    assert hashes(out) == hashes(reference)
+    assert_quiet_then_resumes(root, out, reference)
 
 
 def test_a_worker_writes_nothing_the_lock_holder_commits(dataset, tmp_path):

@@ -10,7 +10,7 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from dataset_fixtures import colour_images, depth_images, utkinect_sequence
+from dataset_fixtures import colour_images, copy_built, depth_images, utkinect_sequence
 
 from hmpo.loaders.base import get_reader
 from hmpo.loaders.data_root import DATA_ROOT_ENV
@@ -55,11 +55,8 @@ def built(tmp_path_factory):
 
 @pytest.fixture
 def copy(built, tmp_path):
-    shutil.copytree(built / "raw", tmp_path / "raw")
-    shutil.copytree(built / "out", tmp_path / "out")
-    # As if built here: the product names its own raw copy.
-    write_info(tmp_path / "out", {**load_info(tmp_path / "out"), "root": str(tmp_path / "raw")})
-    return tmp_path / "raw", tmp_path / "out"
+    """A private copy of the raw folder and of its finished product."""
+    return copy_built(built, tmp_path)
 
 
 def folds(out) -> dict[str, int]:
