@@ -4,6 +4,9 @@
 PYTHON ?= python3
 VENV ?= .venv
 TORCH ?= torch==2.13.0
+# The package's extras installed with it (viz: the Rerun viewer of `make view`, whose tests run
+# in CI; drop it with EXTRAS=dev,ray).
+EXTRAS ?= dev,ray,viz
 DATASET ?= demo
 DATA_ROOT ?= data/demo
 DEMO_ROOT ?= data/demo
@@ -19,6 +22,8 @@ TASKS ?= 48
 PLAN_SEED ?= 0
 PLAN_OUT ?= runs/plan_eval
 PLAN_ARGS ?=
+# make view: --sequence S, --frames A:B, --out FILE.rrd or --serve (default: spawn the viewer).
+VIEW_ARGS ?=
 # The demo's pretrained image encoders (make pretrain): their own sequences (another seed).
 PRETRAIN_ROOT ?= data/demo_pretrain
 PRETRAIN_MANIFESTS ?= data/manifests/demo_pretrain
@@ -32,7 +37,7 @@ PACKAGE_DIRS := pipeline manifests renderers loaders models planner closedloop
 HMPO := $(VENV)/bin/hmpo
 STAMP := $(VENV)/.hmpo-installed
 
-.PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval pretrain clean
+.PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval view pretrain clean
 
 # After the install, numba's on-disk caches are dropped: they name the modules they were
 # compiled in and are rebuilt on first use, so a renamed module never loads a stale one.
@@ -40,7 +45,7 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(TORCH)
-	$(PY) -m pip install -q -e ".[dev,ray]"
+	$(PY) -m pip install -q -e ".[$(EXTRAS)]"
 	find hmpo $(PACKAGE_DIRS) -path '*/__pycache__/*' -name '*.nb[ic]' -delete
 	touch $@
 
@@ -111,6 +116,11 @@ plan-eval: venv
 	$(HMPO) plan-eval --manifests $(MANIFESTS) --config $(CONFIG) --out $(PLAN_OUT) \
 		--tasks $(TASKS) --seed $(PLAN_SEED) --device $(DEVICE) --workers $(WORKERS) \
 		$(if $(wildcard runs/eval/results.json),--tuned-from runs/eval/results.json,) $(PLAN_ARGS)
+
+# One sequence of an augmented dataset in Rerun: images, mask, keypoints, the robot and
+# person in 3D, joint angles and labels over time (hmpo view; the viz extra).
+view: venv
+	$(HMPO) view $(MANIFESTS) $(VIEW_ARGS)
 
 clean:
 	rm -rf runs .pytest_cache .ruff_cache

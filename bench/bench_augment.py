@@ -42,7 +42,7 @@ import cv2  # noqa: E402
 import pyarrow as pa  # noqa: E402
 
 from hmpo.loaders import get_reader  # noqa: E402
-from hmpo.manifests import load_info, read_manifest, table_bytes  # noqa: E402
+from hmpo.manifests import INFO_FILE, ManifestInfo, read_manifest, table_bytes  # noqa: E402
 from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
 from hmpo.pipeline.runner import run_job  # noqa: E402
 from hmpo.pipeline.spec import JobSpec  # noqa: E402
@@ -66,14 +66,14 @@ def _dataset(tmp: Path) -> tuple[Path, str]:
 
 def _manifest_bytes(out: Path, with_info: bool = True) -> tuple[int, int, int]:
     """(product bytes, augmentation-only bytes, frames) of a finished manifest folder."""
-    info = load_info(out)
-    product = (out / "info.json").stat().st_size if with_info else 0
-    product += sum((out / s["files"]["folds"]["path"]).stat().st_size for s in info["sequences"])
+    info = ManifestInfo.load(out)
+    product = (out / INFO_FILE).stat().st_size if with_info else 0
+    product += sum((out / s.files["folds"].path).stat().st_size for s in info.sequences)
     augmentation = 0
-    for s in info["sequences"]:
-        table = read_manifest(out, sequences=[s["name"]])
+    for s in info.sequences:
+        table = read_manifest(out, sequences=[s.name])
         augmentation += len(table_bytes(table.select(list(AUGMENTATION_COLUMNS))))
-    return product, augmentation, info["counts"]["frames"]
+    return product, augmentation, info.counts["frames"]
 
 
 def _png_bytes(root: Path, out: Path, n: int) -> tuple[float, float]:
@@ -81,8 +81,7 @@ def _png_bytes(root: Path, out: Path, n: int) -> tuple[float, float]:
     from hmpo.renderers import RobotRenderer
     from hmpo.renderers.compositing import depth_to_u16
 
-    info = load_info(out)
-    reader = get_reader(info["dataset"], root)
+    reader = get_reader(ManifestInfo.load(out).dataset, root)
     table = read_manifest(out, columns=["augmented", "colour_path", "depth_path", "robot_q"])
     table = table.filter(table.column("augmented"))
     pick = np.linspace(0, table.num_rows - 1, min(n, table.num_rows)).round().astype(int)

@@ -40,6 +40,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from hmpo.atomic import atomic_write_text  # noqa: E402
+
 SAMPLES = 128
 BATCH = 8
 WORKERS = (0, 1, 2)
@@ -211,8 +213,7 @@ def format_table(figures: dict) -> str:
 def main() -> int:
     figures = run()
     print(format_table(figures))
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(figures, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(OUT, json.dumps(figures, indent=2, sort_keys=True) + "\n")
     print(f"wrote {OUT}")
     return 0
 

@@ -2,15 +2,15 @@
 for real on small copies of UTKinect, Watch-n-Patch and Occlusion MoCap.
 
 The copies are written in the datasets' true on-disk formats by the loader tests' fixture
-builders (``tests/dataset_fixtures.py``: thin wrappers over the production format writers
-``hmpo.loaders.formats.*Writer``, imported from there, not copied). For each dataset a clean copy
-is built and augmented once; that finished product is the reference. Each fault kind then:
+builders (:mod:`hmpo.testing.datasets`: thin wrappers over the production format writers
+``hmpo.loaders.formats.*Writer``). For each dataset a clean copy is built and augmented
+once; that finished product is the reference. Each fault kind then:
 
 1. copies the clean raw folder and its finished product (so a rerun over a good product is
    what is tried, the case where a good product used to be deleted);
 2. injects one fault (a file edited, cut, replaced, linked or removed; a signal; a full
    disk by a monkeypatched ``os.fsync`` raising ENOSPC; a damaged checkpoint);
-3. runs the real entry points: ``hmpo.pipeline.cli.main`` (``hmpo augment``) and
+3. runs the real entry points: ``hmpo.pipeline.augment_command.main`` (``hmpo augment``) and
    ``hmpo.loaders.inspect.main`` (``hmpo inspect``) in this process, or ``python -m hmpo.cli``
    in a session of its own for the kinds that signal the parent
    (``start_new_session=True``; its leftovers counted with :mod:`hmpo.pipeline.orphans`);
@@ -64,14 +64,15 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 if __name__ == "__main__":
     sys.path.insert(0, str(REPO))
-if str(REPO / "tests") not in sys.path:
-    # The fixture builders live with the loader tests; the bench writes the same copies.
-    sys.path.insert(0, str(REPO / "tests"))
-
-from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch  # noqa: E402
 
 from hmpo.loaders.inspect import main as inspect_main  # noqa: E402
-from hmpo.manifests import ManifestError, load_info, read_manifest, write_info  # noqa: E402
+from hmpo.manifests import (  # noqa: E402
+    ManifestError,
+    ManifestInfo,
+    load_info,
+    read_manifest,
+    write_info,
+)
 from hmpo.manifests.layout import (  # noqa: E402
     FAILURES_FILE,
     LOCK_FILE,
@@ -80,10 +81,11 @@ from hmpo.manifests.layout import (  # noqa: E402
     sequence_name,
     sidecar_path,
 )
-from hmpo.pipeline.cli import main as augment_main  # noqa: E402
+from hmpo.pipeline.augment_command import main as augment_main  # noqa: E402
 from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
 from hmpo.pipeline.folds import assign_folds  # noqa: E402
 from hmpo.pipeline.orphans import pool_workers, wait_for_session_end  # noqa: E402
+from hmpo.testing.datasets import build_mocap, build_utkinect, build_watchnpatch  # noqa: E402
 
 STAGES = ("index", "robot", "occlusion", "folds")
 # The columns of an original row that a fault elsewhere must not change.
@@ -163,7 +165,7 @@ def build_reference(dataset: str, base: Path) -> Reference:
         raise RuntimeError(f"the clean {dataset} copy did not build (rc {rc})")
     frames = product_frames(out)
     assert frames is not None
-    names = [entry["name"] for entry in load_info(out)["sequences"]]
+    names = ManifestInfo.load(out).sequence_names()
     return Reference(dataset, raw, out, frames, names)
 
 
@@ -424,7 +426,7 @@ def _stray_strict(case: Case) -> None:
     before = {p: p.read_bytes() for p in case.out.rglob("*") if p.is_file()}
     with open(case.root / "actionLabel.txt", "a") as handle:
         handle.write(STRAY)
-    run = rerun_ok(case, "--reader-param", "strict_labels=true", rc=2)
+    run = rerun_ok(case, "--set", "reader.strict_labels=true", rc=2)
     case.check("one line naming file:line and the parameter",
                run.one_line_error("actionLabel.txt:", "s09_e09", "strict_labels=false"))  # fmt: skip
     case.check("not one byte of the folder written",
@@ -442,7 +444,7 @@ def _partial(case: Case) -> None:
     # Two warnings name it: its label block is ignored, and it leaves the previous product.
     warned = [line for line in run.out.splitlines() if line.startswith("warning:")]
     case.check("warned, naming it", warned and all(name in line for line in warned))
-    held = [e["name"] for e in load_info(case.out)["sequences"]]
+    held = ManifestInfo.load(case.out).sequence_names()
     case.check("the sequences held are built", held == [n for n in UTK_NAMES if n != name])
 
 
@@ -628,11 +630,12 @@ def _symlink_loop(case: Case) -> None:
 
 @kind("sequences_subset", "utkinect", "5", "--sequences s01_e01 on the finished 3-sequence product")
 def _subset(case: Case) -> None:
-    before_info, before = load_info(case.out), product_digests(case.out, ignore_code=True)
+    before_info = ManifestInfo.load(case.out)
+    before = product_digests(case.out, ignore_code=True)
     rerun_ok(case, "--sequences", SEQ)
-    info = load_info(case.out)
-    case.check("info.json lists all 3", [e["name"] for e in info["sequences"]] == list(UTK_NAMES))
-    case.check("folds unchanged", info["folds"] == before_info["folds"])
+    info = ManifestInfo.load(case.out)
+    case.check("info.json lists all 3", info.sequence_names() == list(UTK_NAMES))
+    case.check("folds unchanged", info.folds == before_info.folds)
     after = product_digests(case.out, ignore_code=True)
     case.check("every stage file byte-identical",
                {k: v for k, v in after.items() if k != "info.json"}
@@ -641,7 +644,7 @@ def _subset(case: Case) -> None:
 
 @kind("shortened_sequence", "utkinect", "5", "the sequence dealt fold 0 cut to 6 frames")
 def _shortened(case: Case) -> None:
-    before = load_info(case.out)["folds"]["assignment"]
+    before = ManifestInfo.load(case.out).folds.assignment
     first = next(name for name, fold in before.items() if fold == 0)
     lengths = {name: 6 if name == first else UTK_FRAMES for name in UTK_NAMES}
     case.note(f"a recount would deal {assign_folds(lengths, 0, 'utkinect')}")
@@ -650,9 +653,9 @@ def _shortened(case: Case) -> None:
     path.write_text("".join(lines[:6]))
     case.remove(first, case.frames_of(first)[6:])
     rerun_ok(case)
-    info = load_info(case.out)
-    case.check("every fold kept", info["folds"]["assignment"] == before)
-    frames = {e["name"]: e["frames"] for e in info["sequences"]}
+    info = ManifestInfo.load(case.out)
+    case.check("every fold kept", info.folds.assignment == before)
+    frames = {e.name: e.frames for e in info.sequences}
     case.check("its frame count updated", frames == lengths)
 
 
@@ -679,7 +682,7 @@ def _relative_root(case: Case) -> None:
         run = case.augment(root="raw", out="out")
         case.check("augment rc 0", run.rc == 0)
         case.check(
-            "info.json root absolute", load_info(case.out)["root"] == str(case.root.resolve())
+            "info.json root absolute", ManifestInfo.load(case.out).root == str(case.root.resolve())
         )
         os.chdir(elsewhere)
         ds = OcclusionDataset(case.out, split="all", channels=("colour",))
@@ -910,7 +913,7 @@ def _train_resume(case: Case) -> None:
     import torch
 
     from hmpo.models.checkpoint import CHECKPOINT, load_checkpoint
-    from hmpo.models.cli import train_main
+    from hmpo.models.subcommands import train_main
 
     case.frames_checked = False
     argv = ["--manifests", "synthetic:40", "--config", "tiny", "--variant", "hmpo", "--fold", "0",
@@ -1072,19 +1075,19 @@ def _wrong_dataset(case: Case) -> None:
 
 def _bad_param(case: Case, param: str, words: str) -> None:
     before = product_digests(case.out, ignore_code=True)
-    run = rerun_ok(case, "--reader-param", param, rc=2)
+    run = rerun_ok(case, "--set", f"reader.{param}", rc=2)
     case.check("one line naming the parameter", run.one_line_error(words))
-    seen = case.inspect("--param", param)
+    seen = case.inspect("--set", f"reader.{param}")
     case.check("inspect rc 2", seen.rc == 2 and words in seen.out)
     unchanged_product(case, before)
 
 
-@kind("bad_reader_param", "utkinect", "should fix", "--reader-param seconds_per_count=0")
+@kind("bad_reader_param", "utkinect", "should fix", "--set reader.seconds_per_count=0")
 def _bad_value_param(case: Case) -> None:
     _bad_param(case, "seconds_per_count=0", "seconds_per_count must be a number > 0, got 0")
 
 
-@kind("unknown_reader_param", "utkinect", "should fix", "--reader-param nosuch=1")
+@kind("unknown_reader_param", "utkinect", "should fix", "--set reader.nosuch=1")
 def _unknown_param(case: Case) -> None:
     _bad_param(case, "nosuch=1", "has no parameter nosuch")
 

@@ -35,13 +35,15 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from hmpo.atomic import atomic_write_text  # noqa: E402
+
 OUT_DIR = Path("runs/bench")
 N_SCENES = 100
 SEED = 0
 
 
 def _walker(index: int):
-    from hmpo.planner.scenes import synthetic_walker
+    from hmpo.testing.walking import synthetic_walker
 
     rng = np.random.default_rng([SEED, index, 7])
     length = rng.uniform(1.5, 3.0)
@@ -157,18 +159,19 @@ def run(
 
     ``human``: ``"demo"`` (windows of the embedded demo dataset's skeletons, in the head
     camera frame, built once into runs/bench/demo_data; falls back to the walker if the demo
-    builder is missing) or ``"walker"`` (hmpo.planner.scenes.synthetic_walker). ``gap``: range of
+    builder is missing) or ``"walker"`` (hmpo.testing.walking.synthetic_walker). ``gap``: range of
     the horizontal distance (m) between the person's pelvis and the straight-line gripper
     point at the moment they pass it (``SceneParams.human_gap``).
     """
+    from hmpo.planner.arm_model import ArmModel
     from hmpo.planner.checks import check_trajectory
     from hmpo.planner.config import PlannerConfig
-    from hmpo.planner.kinematics import ArmModel
     from hmpo.planner.optimizer import Planner
-    from hmpo.planner.scenes import SceneParams, make_scene, occlusion_scene
+    from hmpo.planner.scenes import SceneParams, make_scene
     from hmpo.planner.simulate import gripper_position, run_episode
     from hmpo.planner.trajectory import Trajectory, straight_line
     from hmpo.robot import load_fetch
+    from hmpo.testing.scenes import occlusion_scene
 
     try:
         affinity = os.sched_getaffinity(0)
@@ -309,7 +312,7 @@ def run(
             "human": (
                 "demo dataset windows (camera frame), placed near the path"
                 if demo is not None
-                else "synthetic walker (hmpo.planner.scenes.synthetic_walker), placed near the path"
+                else "synthetic walker (hmpo.testing.walking.synthetic_walker), placed near the path"
             ),
             "predictor": "constant velocity (HumanMotion.constant_velocity_prediction)",
             "cores": 1,
@@ -323,8 +326,7 @@ def run(
         figures["plots"] = _plots(model, scenes, rows, cfg, base_cfg, occlusion_scene, run_episode)
     for r in rows:
         r.pop("episode")
-    OUT_DIR.mkdir(parents=True, exist_ok=True)
-    (OUT_DIR / "planner.json").write_text(json.dumps(figures, indent=2))
+    atomic_write_text(OUT_DIR / "planner.json", json.dumps(figures, indent=2))
     return figures
 
 

@@ -99,7 +99,7 @@ start = rss()
 import numpy as np
 from hmpo.camera import UTKINECT_COLOUR, UTKINECT_DEPTH, KINECT_V1_DEPTH_TO_COLOUR
 from hmpo import renderers
-from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
+from hmpo.testing.images import synthetic_colour, synthetic_depth
 imported = rss()
 r = renderers.RobotRenderer().warmup()
 built = rss()
@@ -189,7 +189,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
     )
     from hmpo.renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
     from hmpo.renderers.robot_adapter import default_robot
-    from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
+    from hmpo.testing.images import synthetic_colour, synthetic_depth
 
     cc, dc = UTKINECT_COLOUR, UTKINECT_DEPTH.scaled(2.0)
     offset = np.asarray(KINECT_V1_DEPTH_TO_COLOUR)

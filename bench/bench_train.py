@@ -35,8 +35,8 @@ if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hmpo.models.config import load_config  # noqa: E402
+from hmpo.models.factory import build_encoder, build_model  # noqa: E402
 from hmpo.models.losses import hmpo_loss  # noqa: E402
-from hmpo.models.train import build_encoder, build_model  # noqa: E402
 from hmpo.models.variants import IMAGE_CHANNELS  # noqa: E402
 
 J, C, B = 25, 10, 64

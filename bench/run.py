@@ -31,6 +31,7 @@ GROUPS: dict[str, list[str]] = {
     "train": ["bench.bench_train"],
     "demo_motion": ["bench.bench_demo_motion"],
     "faults": ["bench.bench_faults"],
+    "view": ["bench.bench_view"],
 }
 
 OUT_DIR = Path("runs/bench")

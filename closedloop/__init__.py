@@ -11,5 +11,6 @@ recorded skeleton. Modules, one job each:
 * ``metrics``    -- collision, separation, time to goal, detour, occlusion, error, latency
 * ``run``        -- ``plan_eval``: every configuration on the same tasks
 * ``report``     -- results.json, table.md, claims.md and the figures
-* ``cli``        -- ``hmpo plan-eval``
+* ``trace``      -- each task's episodes as replayed by ``hmpo view --plan-eval``
+* ``plan_eval_command`` -- ``hmpo plan-eval``
 """

@@ -11,11 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hmpo.closedloop.tasks import BODY_RADIUS, Task, straight_motion
-from hmpo.pipeline.actions import ActionKinds
-from hmpo.pipeline.labels import is_occluded
+from hmpo.labels import is_occluded
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.checks import check_trajectory, sample_distances
 from hmpo.planner.human import HumanPrediction
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.loop import LoopResult
 from hmpo.planner.simulate import gripper_position
 from hmpo.renderers import JointState
@@ -100,20 +99,15 @@ def prediction_errors(
 
 class ActionTargets:
     """The action a frame shows inside the loop: its recorded label, turned into
-    ``occluded`` by the paper's rule (section 4.2, :mod:`hmpo.pipeline.labels`) on the occlusion
+    ``occluded`` by the paper's rule (section 4.2, :mod:`hmpo.labels`) on the occlusion
     the loop's own arm causes; -1 for unlabelled frames."""
 
     def __init__(self, dataset) -> None:
         ix = dataset.index
-        info = ix.info
-        k = info["action_kinds"]
-        self.kinds = ActionKinds(
-            str(info["dataset"]), tuple(k["whole_body"]), tuple(k["hand"]), k["other"],
-            k["unlabelled"], k.get("occluded_label", "occluded"),
-        )  # fmt: skip
-        params = info["stages"]["occlusion"]["params"]
-        self.hand_joints = list(params["hand_joints"])
-        self.threshold = int(params["whole_body_threshold"])
+        # The action table and whole-body threshold the product's labels were made with.
+        self.kinds = ix.info.action_kinds
+        self.hand_joints = list(ix.info.joint_set.hand_joints)
+        self.threshold = ix.info.joint_set.occluded_threshold
         self.classes = list(dataset.classes)
         self.occluded = int(dataset.occluded_index)
         self.label = ix.label_original[ix.frame_rows[:, 0]]
@@ -148,6 +142,13 @@ class EpisodeCurves:
     # (C, J) whether the arm hid that joint then (the split of confidence_hidden / _seen).
     confidence: np.ndarray | None = None
     confidence_hidden: np.ndarray | None = None
+    # What the planner received at each cycle (the episode's trace, hmpo.closedloop.trace):
+    # (C,) cycle times, (C, K) prediction times, (C, K, J, 3) joints in base_link and
+    # (C, K, J) confidences (None from a predictor that gives none).
+    cycle_times: np.ndarray | None = None
+    prediction_times: np.ndarray | None = None
+    prediction_joints: np.ndarray | None = None
+    prediction_confidence: np.ndarray | None = None
 
 
 def episode_metrics(
@@ -222,9 +223,22 @@ def episode_metrics(
         "action_counted": counted,
     }
     curves = EpisodeCurves(
-        t, sep, grip, frame_times, hidden, frames, q_frames, confidence, conf_mask
-    )
+        t, sep, grip, frame_times, hidden, frames, q_frames, confidence, conf_mask,
+        *_received(loop),
+    )  # fmt: skip
     return metrics, curves
+
+
+def _received(loop: LoopResult) -> tuple[np.ndarray, ...]:
+    """The predictions of every cycle as arrays: cycle times, times, joints, confidences."""
+    p = loop.predictions
+    given = bool(p) and all(x.confidence is not None for x in p)
+    return (
+        np.asarray(loop.cycle_times, dtype=np.float64),
+        np.array([x.times for x in p], dtype=np.float64),
+        np.array([x.joints for x in p], dtype=np.float32),
+        np.array([x.confidence for x in p], dtype=np.float32) if given else None,
+    )
 
 
 def _nanmean0(err: np.ndarray) -> np.ndarray:

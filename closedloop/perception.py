@@ -3,8 +3,8 @@
 :class:`HeadCamera` is the head camera over one task: the dataset's frames with the arm
 drawn where the executed trajectory had it at each frame's time, per-joint occlusion states
 from the renderer (the same probe and parameters as the augmentation's occlusion stage),
-and the predictors' input window built exactly as :class:`hmpo.loaders.dataset.OcclusionDataset`
-builds a sample (same crop, same channels, occluded joints zeroed in the skeleton).
+and the predictors' input window built by the Dataset's own builder (:mod:`hmpo.loaders.window`:
+the same history frames, crops, channels, occluded joints zeroed in the skeleton).
 
 A :class:`Perception` is the loop's ``perceive(t, executed)``: it asks the camera for the
 window, runs one predictor (a trained :class:`~hmpo.models.network.HMPONet` variant, a skeleton
@@ -23,30 +23,18 @@ import numpy as np
 import torch
 
 from hmpo.closedloop.tasks import Task
-from hmpo.loaders.dataset import OcclusionDataset, image_tensors
-from hmpo.pipeline.occlusion import OcclusionProbe
+from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.loaders.dataset_index import nearest_frames
+from hmpo.loaders.window import render_window, window_crops, window_tensors
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.human import HumanPrediction
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.trajectory import Trajectory
 from hmpo.renderers import JointState
+from hmpo.renderers.occlusion_probe import OcclusionProbe
 
 # Predictor: window batch (batch of one) -> joints (K, J, 3) colour optical frame, confidence
 # (K, J) and the predicted action class (None for predictors without an action head).
 Predict = Callable[[dict[str, torch.Tensor]], tuple[np.ndarray, np.ndarray, int | None]]
-
-
-def occlusion_probe(dataset: OcclusionDataset) -> OcclusionProbe:
-    """The augmentation's occlusion probe, with the parameters the manifest was made with."""
-    info = dataset.index.info
-    params = info.get("stages", {}).get("occlusion", {}).get("params", {}).get("occlusion", {})
-    return OcclusionProbe(
-        dataset.colour_camera,
-        radius=int(params.get("radius", 2)),
-        margin=float(params.get("margin", 0.05)),
-        max_width=params.get("max_width"),
-        camera_stream=dataset.camera_stream,
-        detail=str(params.get("detail", "fine")),
-    )
 
 
 class HeadCamera:
@@ -60,14 +48,12 @@ class HeadCamera:
         s = ix.sequences.index(task.sequence)
         self.start, self.stop = int(ix.sequence_start[s]), int(ix.sequence_stop[s])
         self.times = ix.timestamp[self.start : self.stop] - task.t0
-        self.tolerance = 0.5 / dataset.fps
+        self.tolerance = float(ix.tolerance[s])  # the Dataset's, for the same padding
         self._states: dict[tuple[int, bytes], np.ndarray] = {}
 
     def frame_at(self, t: float) -> int:
         """The sequence frame nearest task time ``t`` (clamped to the sequence)."""
-        i = int(np.clip(np.searchsorted(self.times, t), 1, len(self.times) - 1))
-        i -= int(t - self.times[i - 1] < self.times[i] - t)
-        return self.start + i
+        return self.start + int(nearest_frames(self.times, np.array(t), self.tolerance).frame)
 
     def robot_q(self, q_plan: np.ndarray) -> np.ndarray:
         """The robot's full joint vector (10,) with the arm at ``q_plan``."""
@@ -88,34 +74,25 @@ class HeadCamera:
     ) -> dict[str, torch.Tensor]:
         """The predictors' input at task time ``t``, as a batch of one."""
         ds = self.dataset
-        deltas = ds.delta_timestamps
-        frames = [self.frame_at(t + d) for d in deltas]
-        pad = np.array([t + d < self.times[0] - self.tolerance for d in deltas])
-        q_plan = executed.at(t + deltas)[0]
-        q_full = [self.robot_q(q) for q in q_plan]
-        if ds.crop_anchor == "frame":
-            crops = [ds.crop_for_frame(f) for f in frames]
-        else:
-            crops = [ds.crop_for_frame(frames[-1])] * len(frames)
-        images: dict[str, list[np.ndarray]] = {c: [] for c in channels}
-        for f, q, crop in zip(frames, q_full, crops, strict=True):
-            view = ds.render_view(f, q, crop, channels=channels) if channels else {}
-            for c in channels:
-                images[c].append(view[c])
-        skeleton = ds.index.skeleton[frames].copy()
+        times = t + ds.delta_timestamps
+        history = nearest_frames(self.times, times, self.tolerance)
+        frames = (self.start + history.frame).tolist()
+        q_full = [self.robot_q(q) for q in executed.at(times)[0]]
+        # The crops of the manifest's rows of these frames without jitter (crop_for_frame).
+        crops = window_crops(ds.crop_anchor, frames[-1], frames, ds.crop_for_frame)
+        images = render_window(
+            range(len(frames)),
+            lambda k: ds.render_view(frames[k], q_full[k], crops[k], channels=channels),
+            channels,
+        )
+        skeleton = ds.index.skeleton[frames]
         hidden = np.stack(
             [
                 self.joint_states(f, q) == JointState.OCCLUDED
                 for f, q in zip(frames, q_full, strict=True)
             ]
         )
-        visible = np.isfinite(skeleton).all(axis=-1) & ~hidden
-        skeleton[~visible] = 0.0
-        batch = image_tensors({c: np.stack(v) for c, v in images.items()}) if channels else {}
-        batch["skeleton"] = torch.from_numpy(skeleton)
-        batch["skeleton_visible"] = torch.from_numpy(visible)
-        batch["history_pad"] = torch.from_numpy(pad)
-        batch["crop_window"] = torch.from_numpy(ds.crop_window(crops))
+        batch = window_tensors(images, skeleton, hidden, history.before, crops, ds.colour_camera)
         return {k: v[None] for k, v in batch.items()}
 
 

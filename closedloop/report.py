@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hmpo.atomic import atomic_write_json, atomic_write_text
+from hmpo.atomic import atomic_save_figure, atomic_write_image, atomic_write_json, atomic_write_text
 from hmpo.closedloop.configs import CONFIGS
 from hmpo.closedloop.metrics import (
     BOOTSTRAP_RESAMPLES,
@@ -26,9 +26,11 @@ from hmpo.closedloop.metrics import (
     bootstrap_rng,
     paired_differences,
 )
+from hmpo.formatting import format_number
 from hmpo.models.report import FAMILIES, VERDICT_RULE, verdict
 from hmpo.reference import PAPER
 from hmpo.renderers import JointState, RobotRenderer
+from hmpo.renderers.compositing import at_camera_size
 
 # The paper's effects come from hmpo.reference, the one verdict rule from hmpo.models.report.
 MAIN = ("baseline", "hmpo")
@@ -74,13 +76,6 @@ ABLATION_RULE = (
 )
 
 
-def fmt(v, digits: int = 2) -> str:
-    """A number for a table: ``digits`` decimals, "-" for None or non-finite."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return f"{v:.{digits}f}"
-
-
 def table(results: dict) -> str:
     """The comparison as a markdown table, one row per configuration."""
     head = (
@@ -93,11 +88,12 @@ def table(results: dict) -> str:
     for name, s in results["configs"].items():
         rows.append(
             f"| {s['label']} (`{name}`) | {s['planner']} | {s['predictor']} | "
-            f"{fmt(s['collision_rate'])} | {fmt(s['min_separation_m'], 3)} | "
-            f"{fmt(s['time_to_goal_s'])} | {fmt(s['path_length_m'])} | {fmt(s['detour_m'])} | "
-            f"{fmt(s['occluded_share'], 3)} | {fmt(s['pred_err_cm'], 1)} | "
-            f"{fmt(s['action_accuracy'], 3)} | "
-            f"{fmt(s['replan_ms_median'], 1)} / {fmt(s['replan_ms_p95'], 1)} |"
+            f"{format_number(s['collision_rate'])} | {format_number(s['min_separation_m'], 3)} | "
+            f"{format_number(s['time_to_goal_s'])} | {format_number(s['path_length_m'])} | "
+            f"{format_number(s['detour_m'])} | "
+            f"{format_number(s['occluded_share'], 3)} | {format_number(s['pred_err_cm'], 1)} | "
+            f"{format_number(s['action_accuracy'], 3)} | "
+            f"{format_number(s['replan_ms_median'], 1)} / {format_number(s['replan_ms_p95'], 1)} |"
         )
     return "\n".join(rows)
 
@@ -116,8 +112,9 @@ def spread_table(results: dict) -> str:
         if not sp:
             continue
         cells = [
-            f"{fmt(d.get('p10'))} / {fmt(d.get('p50'))} / {fmt(d.get('p90'))} "
-            f"({fmt(d.get('std'))}, n {d.get('n', 0)})"
+            f"{format_number(d.get('p10'))} / {format_number(d.get('p50'))} / "
+            f"{format_number(d.get('p90'))} "
+            f"({format_number(d.get('std'))}, n {d.get('n', 0)})"
             for d in (sp.get(k) or {} for k in ("all", "hidden", "seen"))
         ]
         rows.append(f"| `{name}` | " + " | ".join(cells) + " |")
@@ -165,13 +162,9 @@ def ablation_effects(results: dict) -> dict:
     }
 
 
-def _signed(v, digits: int) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:+.{digits}f}"
-
-
 def _effect_cell(e: dict, digits: int) -> str:
-    lo, hi = e["ci"]
-    return f"{_signed(e['mean_diff'], digits)} [{_signed(lo, digits)}, {_signed(hi, digits)}]"
+    mean, lo, hi = (format_number(v, digits, signed=True) for v in (e["mean_diff"], *e["ci"]))
+    return f"{mean} [{lo}, {hi}]"
 
 
 _DIGITS = {"min_separation_m": 4, "occluded_share": 4, "collision": 3}
@@ -292,50 +285,55 @@ def claims_text(results: dict) -> str:
         against = k.get("pred_err_vs_ekf_against", "baseline_planner_ekf")
         label = results["configs"].get(against, {}).get("label")
         members = k.get("pred_err_reduction_vs_ekf_pct_by_member") or {}
-        each = ", ".join(f"`{n}` {fmt(v, 1)}%" for n, v in members.items())
+        each = ", ".join(f"`{n}` {format_number(v, 1)}%" for n, v in members.items())
         lines.append(
             f"- Prediction error along the executed motion, HMPO (aware planner) vs tracking + "
             f"EKF (baseline planner; the stronger member of the EKF family in the loop, "
             f"`{against}`{f' ({label})' if label else ''}; by member: {each}): "
-            f"{fmt(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%): "
+            f"{format_number(r, 1)}% lower (paper: {PAPER['hmpo_vs_ekf_pct']:.0f}%): "
             f"**{verdict(r, PAPER['hmpo_vs_ekf_pct'])}**."
         )
     if "pred_err_reduction_vs_baseline_pct" in k:
         r = k["pred_err_reduction_vs_baseline_pct"]
         lines.append(
-            f"- Same, HMPO vs the baseline predictor with the baseline planner: {fmt(r, 1)}% "
+            f"- Same, HMPO vs the baseline predictor with the baseline planner: "
+            f"{format_number(r, 1)}% "
             f"lower (paper: {PAPER['hmpo_vs_baseline_pct']:.0f}%): "
             f"**{verdict(r, PAPER['hmpo_vs_baseline_pct'])}**."
         )
     if "collisions_baseline_vs_hmpo" in k:
         b, h = k["collisions_baseline_vs_hmpo"]
         lines.append(
-            f"- Collisions with the true person: baseline {fmt(b)} vs HMPO {fmt(h)} of tasks "
+            f"- Collisions with the true person: baseline {format_number(b)} vs HMPO "
+            f"{format_number(h)} of tasks "
             f"(paper: the baseline collides when the arm occludes the person): "
             f"**{verdict(_difference(b, h))}**."
         )
         b, h = k["occluded_share_baseline_vs_hmpo"]
         lines.append(
-            f"- Share of the person's joints the arm hides: baseline {fmt(b, 3)} vs HMPO "
-            f"{fmt(h, 3)} (paper: the aware planner first clears the view): "
+            f"- Share of the person's joints the arm hides: baseline {format_number(b, 3)} "
+            f"vs HMPO "
+            f"{format_number(h, 3)} (paper: the aware planner first clears the view): "
             f"**{verdict(_difference(b, h))}**."
         )
         b, h = k["detour_m_baseline_vs_hmpo"]
         lines.append(
             f"- Detour (gripper path beyond the straight joint-space motion's): baseline "
-            f"{fmt(b)} m vs HMPO {fmt(h)} m (paper: the aware planner detours first)."
+            f"{format_number(b)} m vs HMPO {format_number(h)} m "
+            f"(paper: the aware planner detours first)."
         )
     if "action_accuracy_baseline_vs_hmpo" in k:
         b, h = k["action_accuracy_baseline_vs_hmpo"]
         lines.append(
             f"- Action accuracy along the executed motion (targets relabelled `occluded` by the "
-            f"paper's rule on the loop's own occlusion): baseline {fmt(b, 3)} vs HMPO {fmt(h, 3)}."
+            f"paper's rule on the loop's own occlusion): baseline {format_number(b, 3)} vs HMPO "
+            f"{format_number(h, 3)}."
         )
     if "occlusion_cost_pred_err_reduction_pct" in k:
         r = k["occlusion_cost_pred_err_reduction_pct"]
         lines.append(
             f"- The occlusion cost alone (HMPO with vs without it): prediction error "
-            f"{fmt(r, 1)}% lower."
+            f"{format_number(r, 1)}% lower."
         )
     lines += ablation_claims_text(results)
     return "\n".join(lines)
@@ -405,12 +403,20 @@ def _plt():
     return plt
 
 
+def config_colour(name: str, i: int):
+    """The matplotlib colour of configuration ``name`` (the ``i``-th) in every figure and
+    in ``hmpo view --plan-eval``: the paper's two red and blue, the others from tab10."""
+    if name in ("baseline", "hmpo"):
+        return "tab:red" if name == "baseline" else "tab:blue"
+    return _plt().get_cmap("tab10")((i + 2) % 10)
+
+
 def _style(name: str, i: int):
     if name == "baseline":
-        return {"color": "tab:red", "lw": 2.0, "zorder": 3}
+        return {"color": config_colour(name, i), "lw": 2.0, "zorder": 3}
     if name == "hmpo":
-        return {"color": "tab:blue", "lw": 2.0, "zorder": 4}
-    return {"color": _plt().get_cmap("tab10")((i + 2) % 10), "lw": 0.9, "alpha": 0.7}
+        return {"color": config_colour(name, i), "lw": 2.0, "zorder": 4}
+    return {"color": config_colour(name, i), "lw": 0.9, "alpha": 0.7}
 
 
 def plot_separation(path: Path, tasks, curves) -> Path:
@@ -435,7 +441,7 @@ def plot_separation(path: Path, tasks, curves) -> Path:
     fig.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=7)
     fig.suptitle("Separation between the arm and the true person over task time (s)", fontsize=9)
     fig.tight_layout(rect=(0, 0.06, 1, 0.97))
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -450,7 +456,7 @@ def plot_occlusion(path: Path, curves, results: dict) -> Path:
             stack[k, inside] = np.interp(grid[inside], c.frame_times, c.hidden)
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(stack, axis=0)
-        label = f"{name} ({fmt(results['configs'][name]['occluded_share'], 3)})"
+        label = f"{name} ({format_number(results['configs'][name]['occluded_share'], 3)})"
         ax.plot(grid, mean, label=label, **_style(name, i))
     labels = ("task time (s)", "share of the person's joints hidden")
     return _save_axes(fig, ax, path, labels, "Occlusion by the arm over time (mean over tasks)")
@@ -473,7 +479,7 @@ def _save_axes(fig, ax, path: Path, labels: tuple[str, str], title: str) -> Path
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)
     _plt().close(fig)
     return path
 
@@ -483,14 +489,6 @@ def _pick_task(curves) -> int:
     b, h = curves["baseline"], curves["hmpo"]
     gain = [cb.hidden.mean() - ch.hidden.mean() for cb, ch in zip(b, h, strict=True)]
     return int(np.argmax(gain))
-
-
-def _at_size(image: np.ndarray, camera, interpolation=cv2.INTER_NEAREST) -> np.ndarray:
-    # The figure composites whole frames; a dataset whose files are smaller or larger than
-    # its camera (test fixtures) is drawn resampled rather than failing the whole report.
-    if image.shape[:2] == (camera.height, camera.width):
-        return image
-    return cv2.resize(image, (camera.width, camera.height), interpolation=interpolation)
 
 
 def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 5) -> Path | None:
@@ -511,8 +509,10 @@ def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 
         tiles = []
         for p in picks:
             frame, q = int(c.frames[p]), c.q_full[p]
-            img = _at_size(dataset.raw_frame(frame, "colour"), cam, cv2.INTER_AREA)
-            depth = _at_size(dataset.raw_frame(frame, "depth"), dataset.depth_camera)
+            # The figure composites whole frames: files of another size than their camera
+            # (test fixtures) are drawn resampled rather than failing the whole report.
+            img = at_camera_size(dataset.raw_frame(frame, "colour"), cam, cv2.INTER_AREA)
+            depth = at_camera_size(dataset.raw_frame(frame, "depth"), dataset.depth_camera)
             view = renderer.render_frame(
                 q, img, depth, cam, dataset.depth_camera, dataset.depth_to_colour,
                 skeleton=dataset.index.skeleton[frame].astype(np.float64),
@@ -540,10 +540,4 @@ def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 
     scale = min(1.0, 2400 / strip.shape[1])
     if scale < 1.0:
         strip = cv2.resize(strip, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-    ok, buf = cv2.imencode(".png", strip)
-    if not ok:
-        raise RuntimeError(f"{path}: PNG encoding failed")
-    from hmpo.atomic import atomic_write_bytes
-
-    atomic_write_bytes(path, buf.tobytes())
-    return path
+    return atomic_write_image(path, strip)

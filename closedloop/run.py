@@ -34,19 +34,21 @@ from hmpo.closedloop.perception import (
     Perception,
     baseline_predictor,
     network_predictor,
-    occlusion_probe,
 )
 from hmpo.closedloop.tasks import Task, make_tasks
+from hmpo.closedloop.trace import task_trace, write_task_trace
 from hmpo.loaders.dataset import OcclusionDataset
 from hmpo.models.baselines import TUNED, TunedBaseline, tune_baseline
 from hmpo.models.config import Config, load_config
 from hmpo.models.data import dataset_name
 from hmpo.models.evaluate import training_folds
-from hmpo.models.features import SampleStore
-from hmpo.models.train import DEFAULT_CACHE, default_out, load_trained, train_run
+from hmpo.models.features import DEFAULT_CACHE, SampleStore
+from hmpo.models.loading import default_out, load_trained
+from hmpo.models.train import train_run
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.config import PlannerConfig
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.loop import run_loop
+from hmpo.renderers.occlusion_probe import OcclusionProbe
 from hmpo.robot import load_fetch
 
 
@@ -151,13 +153,7 @@ class Predictors:
     def network(self, variant: str, fold: int):
         key = (variant, fold)
         if key not in self._nets:
-            if self.train_root is not None:
-                run_dir = (
-                    Path(self.train_root) / self.config.name / dataset_name(self.source)
-                    / variant / f"fold{fold}"
-                )  # fmt: skip
-            else:
-                run_dir = default_out(self.config, self.source, variant, fold)
+            run_dir = default_out(self.config, self.source, variant, fold, self.train_root)
             train_run(
                 self.source, self.config, variant, fold, run_dir, self.device, self.cache_dir,
                 log=self.log,
@@ -213,7 +209,8 @@ def plan_eval(
     tuned_from: str | os.PathLike | None = None,
     share_perception: bool = True,
 ) -> dict:
-    """Run the comparison and write ``out``/results.json, table.md and the figures.
+    """Run the comparison and write ``out``/results.json, table.md, the figures and each
+    task's episode trace (``out``/episodes/, :mod:`hmpo.closedloop.trace`).
 
     ``workers`` > 1 draws the candidate tasks and runs the tasks' episodes in that many
     forked processes (:mod:`hmpo.closedloop.parallel`; the same tasks and episodes, the same
@@ -236,7 +233,7 @@ def plan_eval(
         crop=config.data.crop, data_root=data_root, seed=config.data.seed,
     )  # fmt: skip
     model = ArmModel(load_fetch())
-    probe = occlusion_probe(dataset)
+    probe = OcclusionProbe.from_info(dataset.index.info)
     tree = SkeletonTree.from_joint_set(dataset.joint_set)
     start = time.perf_counter()
     tasks = make_tasks(
@@ -290,6 +287,8 @@ def plan_eval(
         "episodes": episodes,
         "time_s": time.perf_counter() - start,
     }
+    for i, task in enumerate(tasks):  # the motion behind the metrics, for `hmpo view`
+        write_task_trace(out, task_trace(task, {c.name: curves[c.name][i] for c in loop_configs}))
     write_report(Path(out), results, tasks, curves, dataset, loop_configs, model)
     log(f"plan-eval: wrote {Path(out) / 'results.json'} ({results['time_s']:.0f} s)")
     return results

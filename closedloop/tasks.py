@@ -22,9 +22,9 @@ import numpy as np
 
 from hmpo.closedloop.parallel import forked_imap
 from hmpo.loaders.dataset import OcclusionDataset
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.checks import sample_distances
 from hmpo.planner.geometry import Boxes
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.scenes import Scene, ends_clear, make_scene
 
 # The true person's capsule radius (m) in every distance the evaluation reports.
@@ -111,7 +111,7 @@ def make_tasks(
     """``n_tasks`` tasks on sequences of ``folds`` (default: all), cycling over sequences;
     the candidates built in ``workers`` forked processes when > 1 (the same tasks)."""
     ix = dataset.index
-    name = str(ix.info["dataset"])
+    name = ix.info.dataset
     rng = np.random.default_rng(_seed(seed, name))
     seq_folds = {}
     for s, start in enumerate(ix.sequence_start):

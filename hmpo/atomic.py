@@ -3,7 +3,8 @@
 A reader, or a job resumed after SIGKILL, sees either the old file or the whole new
 one, never a partial write. Temporary names are ``.<name>.<random>.tmp`` so a sweep
 can recognise what a killed writer left behind. Every module that writes outputs
-(dataset writers, the robot cache, manifests) goes through here.
+(dataset writers, the robot cache, manifests, checkpoints, reports, figures and images)
+goes through here.
 
 A failed write raises the same OSError about the target file (a full disk names no file,
 a read-only folder only the temporary); :func:`unwritable` words those that no other file
@@ -16,6 +17,8 @@ import errno
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 TMP_SUFFIX = ".tmp"
@@ -40,26 +43,41 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = Tru
     ``durable`` fsyncs before the rename (survives power loss, not only process death).
     The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
     """
+    with atomic_path(path, durable) as tmp:
+        with open(tmp, "wb") as handle:
+            handle.write(data)
+    return Path(path)
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, durable: bool = True) -> Iterator[Path]:
+    """A temporary file beside ``path`` for a writer that writes a file by name (a library's
+    own ``save``); when the block ends it is fsynced (``durable``) and renamed to ``path``,
+    when it raises it is removed. Permissions as :func:`atomic_write_bytes`; an error about
+    the temporary (or about no file: the write itself) names ``path``, one about another
+    file (what the block was reading) is left as it is."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+        os.close(fd)
     except OSError as error:
         _raise_naming(error, path)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            if durable:
-                handle.flush()
-                os.fsync(handle.fileno())
+        yield Path(tmp)
+        if durable:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
-        if isinstance(error, OSError):
+        if isinstance(error, OSError) and error.filename in (None, tmp):
             _raise_naming(error, path)
         raise
-    return path
 
 
 def _raise_naming(error: OSError, path: Path) -> None:
@@ -84,6 +102,26 @@ def unwritable(error: OSError) -> str | None:
 
 def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = True) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"), durable)
+
+
+def atomic_write_image(path: str | os.PathLike, image) -> Path:
+    """Encode ``image`` (OpenCV's channel order: BGR, or one channel) in the format that
+    ``path``'s suffix names (``.png``, ``.jpg``), then write it atomically."""
+    import cv2  # here: most writers of hmpo never write an image
+
+    ok, buffer = cv2.imencode(Path(path).suffix, image)
+    if not ok:
+        raise ValueError(f"{path}: OpenCV could not encode the image as {Path(path).suffix}")
+    return atomic_write_bytes(path, buffer.tobytes())
+
+
+def atomic_save_figure(fig, path: str | os.PathLike, **savefig_options) -> Path:
+    """Save a matplotlib figure atomically, in the format that ``path``'s suffix names (the
+    temporary's own suffix names none); ``savefig_options`` (``dpi``, ...) go to
+    ``fig.savefig``."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=Path(path).suffix.lstrip(".") or None, **savefig_options)
+    return Path(path)
 
 
 def json_bytes(value) -> bytes:

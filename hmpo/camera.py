@@ -1,4 +1,5 @@
-"""Pinhole cameras of the dataset streams and the Kinect-to-optical axis change.
+"""Pinhole cameras of the dataset streams, the Kinect-to-optical axis change, and the
+OpenGL matrices that make pybullet's TinyRenderer agree with them.
 
 Every 3D point inside hmpo lives in a camera *optical* frame (x right, y down,
 z forward), the convention of OpenCV and of the Fetch head camera's optical
@@ -121,6 +122,66 @@ OCCLUSION_MOCAP_DEPTH = OCCLUSION_MOCAP_COLOUR
 # optical frame plus this offset is the same point in the colour optical frame.
 KINECT_V1_DEPTH_TO_COLOUR = np.array([-25.37, -1.15, -7.98]) * 1e-3
 KINECT_V2_DEPTH_TO_COLOUR = np.array([-56.72, -0.73, -3.88]) * 1e-3
+
+
+# Optical frame (x right, y down, z forward) -> OpenGL eye frame (x right, y up, z backward).
+OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+# Where pybullet's TinyRenderer samples a pixel, relative to the pixel-centre convention of
+# PinholeCamera.project (measured on pybullet 3.2.7): column c is covered when the screen x
+# (ndc_x + 1) W / 2 equals c (already a pixel centre), and row r when the y-up screen
+# coordinate is H - 1 - r, i.e. at v = r + 1 of an unshifted matrix.
+_TINYRENDERER_SHIFT = (0.0, 1.0)
+
+
+def opengl_projection(camera: PinholeCamera, near: float, far: float) -> np.ndarray:
+    """4x4 OpenGL projection (row-major numpy) for pybullet's TinyRenderer, so that a point in
+    the optical frame lands on the pixel ``camera.project`` gives; clip planes ``near`` and
+    ``far`` (m).
+
+    With x_gl = x, y_gl = -y, z_gl = -z (:data:`OPTICAL_TO_GL`) the clip w is z; solving
+    u = fx x / z + cx and v = fy y / z + cy for TinyRenderer's sampling (the principal point
+    shifted by (0, +1) pixel) gives P00 = 2 fx / W, P02 = 1 - 2 cx / W, P11 = 2 fy / H,
+    P12 = 2 (cy + 1) / H - 1, and the usual depth rows. Distortion cannot be expressed by a
+    projection matrix: ``camera.k1`` and ``k2`` must be 0.
+    """
+    if camera.k1 or camera.k2:
+        raise ValueError("TinyRenderer cannot model lens distortion; use k1 = k2 = 0")
+    w, h = camera.width, camera.height
+    du, dv = _TINYRENDERER_SHIFT
+    p = np.zeros((4, 4))
+    p[0, 0] = 2.0 * camera.fx / w
+    p[0, 2] = 1.0 - 2.0 * (camera.cx + du) / w
+    p[1, 1] = 2.0 * camera.fy / h
+    p[1, 2] = 2.0 * (camera.cy + dv) / h - 1.0
+    p[2, 2] = -(far + near) / (far - near)
+    p[2, 3] = -2.0 * far * near / (far - near)
+    p[3, 2] = -1.0
+    return p
+
+
+def opengl_view(camera_from_world: np.ndarray) -> np.ndarray:
+    """4x4 OpenGL view matrix (row-major numpy) from the optical-frame ``camera_from_world``."""
+    return OPTICAL_TO_GL @ np.asarray(camera_from_world, dtype=np.float64)
+
+
+def pybullet_matrix(matrix: np.ndarray) -> list[float]:
+    """A 4x4 row-major matrix as the flat column-major list ``getCameraImage`` takes."""
+    return np.asarray(matrix, dtype=np.float64).T.flatten().tolist()
+
+
+def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
+    """An OpenGL [0, 1] depth buffer to float32 z along the optical axis in metres (+inf
+    where nothing was drawn, buffer 1)."""
+    buffer = np.asarray(buffer, dtype=np.float64)
+    z = far * near / (far - (far - near) * buffer)
+    return np.where(buffer >= 1.0, np.inf, z).astype(np.float32)
+
+
+def point_along_ray(origin: np.ndarray, through: np.ndarray, distance: float) -> np.ndarray:
+    """The point ``distance`` (m) from ``origin`` towards ``through`` (a camera's line of
+    sight to a point, e.g. where a gripper hides a joint)."""
+    ray = through - origin
+    return origin + ray * (distance / float(np.linalg.norm(ray)))
 
 
 def kinect_to_optical(points: np.ndarray, x_right: bool = True) -> np.ndarray:

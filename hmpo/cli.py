@@ -3,7 +3,8 @@
 Ctrl-C ends any subcommand with one line and exit status 130 (128 + SIGINT), never a
 traceback; a job that must stop workers cleanly (``hmpo augment``) also turns SIGTERM into
 :class:`~hmpo.command.Interrupted` with :func:`~hmpo.command.stop_on_signals` (exit
-status 143); both live in :mod:`hmpo.command`, below every layer, with the ``KEY=VALUE`` type.
+status 143); both live in :mod:`hmpo.command`, below every layer, with ``--set KEY=VALUE``, the
+one spelling of every subcommand's ``KEY=VALUE`` options.
 """
 
 from __future__ import annotations
@@ -21,20 +22,27 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("hmpo.loaders.inspect:main", "print what a reader sees in a raw dataset"),
     "demo-data": ("hmpo.demo.build:main", "build the embedded demo dataset"),
     "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
-    "augment": ("hmpo.pipeline.cli:main", "build an augmented dataset's manifests"),
-    "train": ("hmpo.models.cli:train_main", "train one predictor variant on one fold"),
+    "augment": ("hmpo.pipeline.augment_command:main", "build an augmented dataset's manifests"),
+    "train": ("hmpo.models.subcommands:train_main", "train one predictor variant on one fold"),
     "pretrain": (
-        "hmpo.models.cli:pretrain_main",
+        "hmpo.models.subcommands:pretrain_main",
         "pretrain the image encoders on proxy tasks (a split disjoint from evaluation)",
     ),
-    "eval": ("hmpo.models.cli:eval_main", "5-fold evaluation: tables, error-vs-horizon plot, JSON"),
+    "eval": (
+        "hmpo.models.subcommands:eval_main",
+        "5-fold evaluation: tables, error-vs-horizon plot, JSON",
+    ),
     "plan-eval": (
-        "hmpo.closedloop.cli:main",
+        "hmpo.closedloop.plan_eval_command:main",
         "closed-loop planning with the learned predictors: table, JSON, figures",
     ),
     "preview": (
         "hmpo.renderers.preview:main",
         "PNG contact sheet of frames rendered with the robot",
+    ),
+    "view": (
+        "hmpo.viewer.cli:main",
+        "a dataset's sequence or a closed-loop task in the Rerun viewer (extra: viz)",
     ),
 }
 

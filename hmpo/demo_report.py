@@ -13,8 +13,9 @@ import json
 from pathlib import Path
 
 from hmpo.atomic import atomic_write_text
-from hmpo.closedloop.report import ABLATION_RULE, fmt
+from hmpo.closedloop.report import ABLATION_RULE
 from hmpo.closedloop.report import claims_text as loop_claims_text
+from hmpo.formatting import format_number
 from hmpo.loaders.motion import motion_table
 from hmpo.models.goals import goals_table
 from hmpo.models.report import VERDICT_RULE, blanking_table, occlusion_table, probe_table, verdict
@@ -27,14 +28,6 @@ def _load(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-
-
-def _f(v, digits: int = 1) -> str:
-    return fmt(v, digits)
-
-
-def _pct(v) -> str:
-    return "-" if v is None else f"{v:+.1f}%"
 
 
 def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
@@ -50,21 +43,23 @@ def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
                     against = c.get(f"{key}_against", "ekf" if key == "hmpo_vs_ekf" else key)
                     label = models.get(name, {}).get(against, {}).get("label", against)
                     what_ = f"{what} (stronger member: {label})" if key == "hmpo_vs_ekf" else what
+                    change = format_number(None if red is None else -red, 1, signed=True, unit="%")
                     rows.append(
                         f"| HMPO's 3 s error below {what_} ({name}, cross-validated) | "
-                        f"-{paper:.0f}% | {_pct(None if red is None else -red)} | "
-                        f"{verdict(red, paper)} |"
+                        f"-{paper:.0f}% | {change} | {verdict(red, paper)} |"
                     )
             if "accuracy_occluded_gain_pp" in c:
                 gain, paper = (
                     c.get("accuracy_occluded_gain_pct"),
                     PAPER["accuracy_occluded_gain_pct"],
                 )
+                change = format_number(gain, 1, signed=True, unit="%")
+                points = format_number(c["accuracy_occluded_gain_pp"], 1)
                 rows.append(
                     f"| HMPO classifies occluded frames better than the baseline ({name}) | "
                     f"+{paper:.0f}% ({PAPER_ACCURACY_OCCLUDED['hmpo']:.1f} vs "
-                    f"{PAPER_ACCURACY_OCCLUDED['baseline']:.1f}%) | {_pct(gain)} "
-                    f"({_f(c['accuracy_occluded_gain_pp'])} pp) | {verdict(gain, paper)} |"
+                    f"{PAPER_ACCURACY_OCCLUDED['baseline']:.1f}%) | "
+                    f"{change} ({points} pp) | {verdict(gain, paper)} |"
                 )
     if loop_results is not None:
         k = loop_results.get("claims", {})
@@ -77,22 +72,23 @@ def claims_table(eval_results: dict | None, loop_results: dict | None) -> str:
         ):  # fmt: skip
             if key in k:
                 r, p = k[key], PAPER[paper]
+                change = format_number(None if r is None else -r, 1, signed=True, unit="%")
                 rows.append(
                     f"| closed loop: HMPO + aware planner predicts better than {what} | "
-                    f"-{p:.0f}% | {_pct(None if r is None else -r)} | {verdict(r, p)} |"
+                    f"-{p:.0f}% | {change} | {verdict(r, p)} |"
                 )
         if "collisions_baseline_vs_hmpo" in k:
             b, h = k["collisions_baseline_vs_hmpo"]
             effect = None if b is None or h is None else b - h
             rows.append(
                 f"| the baseline planner collides where the aware planner does not | baseline "
-                f"collides | {_f(b, 2)} vs {_f(h, 2)} | {verdict(effect)} |"
+                f"collides | {format_number(b, 2)} vs {format_number(h, 2)} | {verdict(effect)} |"
             )
             b, h = k["occluded_share_baseline_vs_hmpo"]
             effect = None if b is None or h is None else b - h
             rows.append(
                 f"| the aware planner moves the arm out of the line of sight | less occlusion | "
-                f"{_f(b, 3)} vs {_f(h, 3)} | {verdict(effect)} |"
+                f"{format_number(b, 3)} vs {format_number(h, 3)} | {verdict(effect)} |"
             )
         rows += _ablation_rows(loop_results)
     return "\n".join(rows)
@@ -120,18 +116,17 @@ def _ablation_rows(loop_results: dict) -> list[str]:
             ("occluded_share", "occluded share", "more occlusion", ""),
         ):
             e = p[key]
-            lo, hi = e["ci"]
+            mean, lo, hi = (format_number(v, 4, signed=True) for v in (e["mean_diff"], *e["ci"]))
             rows.append(
                 f"| closed loop: switching off the {what} (`{name}`) changes {what_changes} "
-                f"(paired over tasks, mean [95% CI]) | {expected} | "
-                f"{_signed(e['mean_diff'], 4)}{unit} [{_signed(lo, 4)}, {_signed(hi, 4)}] | "
+                f"(paired over tasks, mean [95% CI]) | {expected} | {mean}{unit} [{lo}, {hi}] | "
                 f"{e['verdict']} |"
             )
     return rows
 
 
-def _signed(v, digits: int) -> str:
-    return "-" if v is None or v != v else f"{v:+.{digits}f}"
+# The datasets of the paper's Table I, in its column order.
+PAPER_DATASETS = ("UTKinect", "Watch-n-Patch", "Occlusion MoCap")
 
 
 def paper_table(eval_results: dict | None) -> str:
@@ -148,11 +143,9 @@ def paper_table(eval_results: dict | None) -> str:
             if s is None:
                 continue
             p = PAPER_TABLE_I.get(m, {})
-            rows.append(
-                f"| {s['label']} ({name}) | {_f(s['err_cm_3s_mean'])} | "
-                f"{_f(p.get('UTKinect'))} | {_f(p.get('Watch-n-Patch'))} | "
-                f"{_f(p.get('Occlusion MoCap'))} |"
-            )
+            errors = [s["err_cm_3s_mean"]] + [p.get(k) for k in PAPER_DATASETS]
+            cells = " | ".join(format_number(v, 1) for v in errors)
+            rows.append(f"| {s['label']} ({name}) | {cells} |")
     return "\n".join(rows)
 
 
@@ -239,8 +232,9 @@ def write_demo_report(runs: str | Path, data_root: str | Path = "data/demo") -> 
         parts += [
             f"Tasks: {loop['n_tasks']} (best of {loop['candidates']} seeded draws each, the one "
             f"whose straight-line motion passes closest to the person); straight-line "
-            f"separation from {_f(min(separations), 2)} to {_f(max(separations), 2)} m. "
-            f"Run time {_f(loop['time_s'], 0)} s.",
+            f"separation from {format_number(min(separations), 2)} to "
+            f"{format_number(max(separations), 2)} m. "
+            f"Run time {format_number(loop['time_s'], 0)} s.",
             "",
         ]
         captions = {

@@ -27,12 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tasks", type=int, default=48, help="closed-loop tasks")
     args = parser.parse_args(argv)
 
-    from hmpo.closedloop.cli import main as plan_eval_main
+    from hmpo.closedloop.plan_eval_command import main as plan_eval_main
     from hmpo.demo.build import main as build_main
     from hmpo.demo_report import write_demo_report
     from hmpo.loaders.inspect import main as inspect_main
-    from hmpo.models.cli import eval_main
-    from hmpo.pipeline.cli import main as augment_main
+    from hmpo.models.subcommands import eval_main
+    from hmpo.pipeline.augment_command import main as augment_main
 
     steps = [
         (build_main, ["--root", str(args.root), "--workers", str(args.workers)]),

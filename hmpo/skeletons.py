@@ -49,13 +49,15 @@ class JointSet:
         return self.joints.index(joint)
 
 
-_V1 = (
-    "HipCenter", "Spine", "ShoulderCenter", "Head",
+# Kinect v1 and v2 name their limb joints alike and keep them at indices 4-19.
+_LIMB_JOINTS = (
     "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft",
     "ShoulderRight", "ElbowRight", "WristRight", "HandRight",
     "HipLeft", "KneeLeft", "AnkleLeft", "FootLeft",
     "HipRight", "KneeRight", "AnkleRight", "FootRight",
 )  # fmt: skip
+
+_V1 = ("HipCenter", "Spine", "ShoulderCenter", "Head") + _LIMB_JOINTS
 
 _LIMB_BONES = (
     (4, 5), (5, 6), (6, 7),  # left arm
@@ -73,13 +75,10 @@ KINECT_V1 = JointSet(
 )
 
 _V2 = (
-    "SpineBase", "SpineMid", "Neck", "Head",
-    "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft",
-    "ShoulderRight", "ElbowRight", "WristRight", "HandRight",
-    "HipLeft", "KneeLeft", "AnkleLeft", "FootLeft",
-    "HipRight", "KneeRight", "AnkleRight", "FootRight",
-    "SpineShoulder", "HandTipLeft", "ThumbLeft", "HandTipRight", "ThumbRight",
-)  # fmt: skip
+    ("SpineBase", "SpineMid", "Neck", "Head")
+    + _LIMB_JOINTS
+    + ("SpineShoulder", "HandTipLeft", "ThumbLeft", "HandTipRight", "ThumbRight")
+)
 
 KINECT_V2 = JointSet(
     name="kinect_v2",
@@ -90,7 +89,7 @@ KINECT_V2 = JointSet(
     ) + _LIMB_BONES,
     hand_joints=(7, 11, 21, 22, 23, 24),
     # v2 0/1/20/3 are v1 HipCenter/Spine/ShoulderCenter/Head; 4-19 share indices.
-    kinect_v1_names=("HipCenter", "Spine", None, "Head") + _V1[4:20]
+    kinect_v1_names=("HipCenter", "Spine", None, "Head") + _LIMB_JOINTS
     + ("ShoulderCenter", None, None, None, None),
 )  # fmt: skip
 

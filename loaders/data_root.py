@@ -19,12 +19,16 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hmpo.manifests.metadata import ManifestInfo
 
 DATA_ROOT_ENV = "HMPO_DATA_ROOT"
 
 
 def find_data_root(
-    data_root: str | os.PathLike | None, manifest_dir: str | os.PathLike, info: dict
+    data_root: str | os.PathLike | None, manifest_dir: str | os.PathLike, info: ManifestInfo
 ) -> Path:
     """The raw dataset folder of the product in ``manifest_dir`` (``info``: its info.json)."""
     manifest_dir = Path(manifest_dir)
@@ -33,7 +37,7 @@ def find_data_root(
     env = os.environ.get(DATA_ROOT_ENV)
     if env:
         return _folder(Path(env), f"{DATA_ROOT_ENV}={env}")
-    recorded = info.get("root")
+    recorded = info.root
     if recorded:
         return _folder(
             Path(recorded), f"{manifest_dir}: the raw dataset {recorded} (info.json root)"

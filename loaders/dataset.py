@@ -32,6 +32,7 @@ History frames sit at ``t + delta`` for ``delta`` in ``delta_timestamps`` = ``-(
 ..., -dt, 0`` with ``dt = history_dt`` (default one frame period, ``1 / fps``); a frame is
 the nearest of the same sequence (so a gap inside a sequence repeats its neighbour, unflagged).
 History frames come from rows of the same version (original or augmented) as the sample.
+The window's inputs are built by :mod:`hmpo.loaders.window`, as the closed loop's are.
 
 Crop: a square window around the projected skeleton (:mod:`hmpo.loaders.crop`), rendered directly
 through :class:`hmpo.renderers.Roi`; the depth window covers the same 3D region through the depth
@@ -55,6 +56,7 @@ import os
 from collections import OrderedDict
 from collections.abc import Sequence as SequenceType
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -62,21 +64,40 @@ import torch
 from torch.utils.data import Dataset
 
 from hmpo.camera import PinholeCamera
+from hmpo.labels import FUTURE_HIDDEN, FUTURE_NONE, VISIBLE
 from hmpo.loaders.crop import DEFAULT_MARGIN, DEFAULT_MIN_SIDE, CropPair, crop_pair, jittered
 from hmpo.loaders.crop import person_boxes as _person_boxes
 from hmpo.loaders.data_root import find_data_root
 from hmpo.loaders.dataset_index import IGNORE_INDEX, ManifestIndex
-from hmpo.manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_OFFSETS_S, VISIBLE
+from hmpo.loaders.window import (
+    CROP_ANCHORS,
+    crop_windows,
+    image_tensors,
+    render_window,
+    window_crops,
+    window_tensors,
+)
+from hmpo.manifests.schema import FUTURE_OFFSETS_S
 from hmpo.renderers.robot_adapter import DETAILS
 from hmpo.skeletons import JointSet, get_joint_set
+
+if TYPE_CHECKING:
+    from hmpo.renderers import RobotRenderer
 
 CHANNELS = ("colour", "depth", "occlusion_colour", "occlusion_depth", "skeleton")
 IMAGE_CHANNELS = CHANNELS[:4]
 SPLITS = ("train", "val", "all")
-CROP_ANCHORS = ("sample", "frame")
 BACKGROUND_DEPTH = 10.0
 
-__all__ = ["BACKGROUND_DEPTH", "CHANNELS", "IGNORE_INDEX", "OcclusionDataset"]
+# CROP_ANCHORS and image_tensors live in hmpo.loaders.window (re-exported for old imports).
+__all__ = [
+    "BACKGROUND_DEPTH",
+    "CHANNELS",
+    "CROP_ANCHORS",
+    "IGNORE_INDEX",
+    "OcclusionDataset",
+    "image_tensors",
+]
 
 
 class _ProcessState:
@@ -153,17 +174,17 @@ class OcclusionDataset(Dataset):
         self.index = ManifestIndex(self.manifest_dir, verify=verify)
         info = self.index.info
         self.fps = self.index.fps
-        self.joint_set: JointSet = get_joint_set(info["joint_set"]["name"])
+        self.joint_set: JointSet = get_joint_set(info.joint_set.name)
         self.n_joints = self.index.n_joints
         self.classes: list[str] = list(self.index.classes)
         self.occluded_index = self.classes.index(self.index.occluded_label)
         self.ignore_index = IGNORE_INDEX
         self.history_dt = float(history_dt) if history_dt is not None else 1.0 / self.fps
         self.delta_timestamps = -self.history_dt * np.arange(self.history - 1, -1, -1.0)
-        self.colour_camera = PinholeCamera.from_dict(info["camera"]["colour"])
-        self.depth_camera = PinholeCamera.from_dict(info["camera"]["depth"])
-        self.depth_to_colour = np.asarray(info["camera"]["depth_to_colour"], dtype=np.float64)
-        self.camera_stream = info.get("robot", {}).get("camera_stream", "link")
+        self.colour_camera = info.camera.colour
+        self.depth_camera = info.camera.depth
+        self.depth_to_colour = np.asarray(info.camera.depth_to_colour, dtype=np.float64)
+        self.camera_stream = info.robot.camera_stream
 
         self.rows = self._select_rows(split, augmented)
         self.folds = self.index.fold[self.rows]
@@ -200,13 +221,12 @@ class OcclusionDataset(Dataset):
         row = int(self.rows[i])
         window, pad = self.window(row)
         crops = self.window_crops(row)
-        sample: dict[str, torch.Tensor] = {}
-        if self.image_channels:
-            sample.update(image_tensors(self.window_images(row, crops)))
+        images = self.window_images(row, crops) if self.image_channels else {}
+        skeleton = hidden = None
         if "skeleton" in self.channels:
-            sample.update(self._skeleton(window))
-        sample["history_pad"] = torch.from_numpy(pad.copy())
-        sample["crop_window"] = torch.from_numpy(self.crop_window(crops))
+            skeleton = self.index.skeleton[self.index.row_frame[window]]
+            hidden = self.index.occluded_joints(window)
+        sample = window_tensors(images, skeleton, hidden, pad, crops, self.colour_camera)
         sample.update(self._targets(row))
         return sample
 
@@ -248,10 +268,8 @@ class OcclusionDataset(Dataset):
     def window_crops(self, row: int) -> list[CropPair]:
         """(H,) the windows of ``row``'s history frames: the sample's own for every frame
         (``crop_anchor="sample"``), or each frame's own (``"frame"``)."""
-        if self.crop_anchor == "sample":
-            return [self.crop_for(row)] * self.history
         window, _ = self.window(row)
-        return [self.crop_for(int(r)) for r in window]
+        return window_crops(self.crop_anchor, int(row), window.tolist(), self.crop_for)
 
     def crop_for_frame(self, frame: int, rng: np.random.Generator | None = None) -> CropPair:
         """The windows around the person of dataset frame ``frame`` (jittered with ``rng``)."""
@@ -262,23 +280,7 @@ class OcclusionDataset(Dataset):
 
     def crop_window(self, crops: SequenceType[CropPair]) -> np.ndarray:
         """(H, 3) float32: each colour crop's centre (u / width, v / height) and side / width."""
-        cam = self.colour_camera
-        return np.array(
-            [[(c.colour.x0 + c.colour.width / 2) / cam.width,
-              (c.colour.y0 + c.colour.height / 2) / cam.height,
-              c.colour.width / cam.width] for c in crops],
-            dtype=np.float32,
-        )  # fmt: skip
-
-    # ------------------------------------------------------------------------ skeleton
-    def _skeleton(self, window: np.ndarray) -> dict[str, torch.Tensor]:
-        skeleton = self.index.skeleton[self.index.row_frame[window]].copy()
-        visible = np.isfinite(skeleton).all(axis=-1) & ~self.index.occluded_joints(window)
-        skeleton[~visible] = 0.0
-        return {
-            "skeleton": torch.from_numpy(skeleton),
-            "skeleton_visible": torch.from_numpy(visible),
-        }
+        return crop_windows(crops, self.colour_camera)
 
     # ------------------------------------------------------------------------- targets
     def _targets(self, row: int) -> dict[str, torch.Tensor]:
@@ -320,11 +322,9 @@ class OcclusionDataset(Dataset):
         if self.prerendered is not None:
             return self.prerendered.window(row, window, self.image_channels)
         crops = crops if crops is not None else self.window_crops(row)
-        frames: dict[int, dict[str, np.ndarray]] = {}
-        for r, crop in zip(window.tolist(), crops, strict=True):
-            if r not in frames:  # a padded window repeats its first row, in the same crop
-                frames[r] = self.render(r, crop)
-        return {c: np.stack([frames[r][c] for r in window.tolist()]) for c in self.image_channels}
+        rows = window.tolist()
+        crop_of = dict(zip(rows, crops, strict=True))  # a row repeats only in its own crop
+        return render_window(rows, lambda r: self.render(r, crop_of[r]), self.image_channels)
 
     def render(self, row: int, crops: CropPair) -> dict[str, np.ndarray]:
         """The requested image channels of manifest row ``row`` in the windows ``crops``:
@@ -391,9 +391,8 @@ class OcclusionDataset(Dataset):
 
             if self.data_root is None:
                 raise ValueError("no raw dataset root: pass data_root=")
-            reader_info = self.index.info.get("reader", {})
-            name = reader_info.get("name", self.index.info["dataset"])
-            reader = get_reader(name, self.data_root, **reader_info.get("params", {}))
+            info = self.index.info
+            reader = get_reader(info.reader, self.data_root, **info.reader_params)
             if (
                 reader.colour_camera != self.colour_camera
                 or reader.depth_camera != self.depth_camera
@@ -410,9 +409,9 @@ class OcclusionDataset(Dataset):
             from hmpo.renderers import RobotRenderer
 
             renderer = RobotRenderer(detail=self.detail, camera_stream=self.camera_stream)
-            expected = self.index.info.get("robot", {}).get("description_hash")
+            expected = self.index.info.robot.description_hash
             found = getattr(renderer.robot, "description_hash", expected)
-            if expected is not None and found != expected:
+            if found != expected:
                 raise ValueError(
                     f"{self.manifest_dir}: the manifest was made with another robot "
                     f"description ({expected[:12]}, this hmpo has {found[:12]})"
@@ -453,6 +452,11 @@ class OcclusionDataset(Dataset):
         if kind not in ("colour", "depth"):
             raise ValueError(f"kind must be 'colour' or 'depth', not {kind!r}")
         return self._raw(self._process_state(), int(frame), kind)
+
+    def robot_renderer(self) -> RobotRenderer:
+        """This process's renderer of the samples, checked against the manifest's robot
+        description, for callers that draw whole frames (``hmpo view``)."""
+        return self._renderer(self._process_state())
 
     # ---------------------------------------------------------------------- describing
     def sample_info(self, i: int) -> dict:
@@ -495,17 +499,3 @@ def _to_size(depth: np.ndarray, size: int) -> np.ndarray:
         return depth
     # Pixel-centre nearest sampling, as Roi.crop(nearest=True) and Roi.camera assume.
     return cv2.resize(depth, (size, size), interpolation=cv2.INTER_NEAREST_EXACT)
-
-
-def image_tensors(images: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    # numpy, not torch, converts: torch's intra-op threads make this 20x slower on a busy host.
-    out = {}
-    for name, array in images.items():
-        if array.ndim == 4:  # (H, S, S, 3) uint8 -> (H, 3, S, S) in [0, 1]
-            h, s = array.shape[0], array.shape[1]
-            chw = np.empty((h, 3, s, array.shape[2]), dtype=np.float32)
-            np.multiply(array.transpose(0, 3, 1, 2), np.float32(1.0 / 255.0), out=chw)
-            out[name] = torch.from_numpy(chw)
-        else:
-            out[name] = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)[:, None])
-    return out

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from hmpo.manifests import load_info, read_manifest
-from hmpo.manifests.schema import FUTURE_NONE, N_ROBOT_JOINTS, OCCLUDED
+from hmpo.labels import FUTURE_NONE, OCCLUDED, default_tolerance
+from hmpo.manifests import ManifestInfo, read_manifest
+from hmpo.manifests.schema import N_ROBOT_JOINTS
 
 IGNORE_INDEX = -1
 
@@ -43,13 +44,6 @@ def _paths(column: pa.ChunkedArray) -> np.ndarray:
     return np.array(column.to_pylist(), dtype=object)
 
 
-def frame_tolerance(timestamps: np.ndarray, fps: float) -> float:
-    """Half the typical frame interval (the pipeline's rule for future targets)."""
-    gaps = np.diff(np.asarray(timestamps, dtype=np.float64))
-    gaps = gaps[gaps > 0]
-    return 0.5 * (float(np.median(gaps)) if len(gaps) else 1.0 / float(fps))
-
-
 @dataclass
 class TimeLookup:
     """Frames at ``t + delta`` for every frame: (F, D) frame ids, ``found`` and pad flags.
@@ -65,6 +59,22 @@ class TimeLookup:
     after: np.ndarray
 
 
+def nearest_frames(times: np.ndarray, targets: np.ndarray, tolerance: float) -> TimeLookup:
+    """The frames of one sequence (sorted ``times``) nearest each of ``targets`` (any shape),
+    as indices into ``times``; padding and ``found`` as :class:`TimeLookup`, with
+    ``tolerance`` (s). Ties go to the earlier frame."""
+    tol = tolerance + 1e-9  # exact frame-grid offsets must not miss by rounding
+    right = np.clip(np.searchsorted(times, targets), 0, len(times) - 1)
+    left = np.clip(right - 1, 0, len(times) - 1)
+    pick = np.where(np.abs(times[left] - targets) <= np.abs(times[right] - targets), left, right)
+    return TimeLookup(
+        pick,
+        np.abs(times[pick] - targets) <= tol,
+        targets < times[0] - tol,
+        targets > times[-1] + tol,
+    )
+
+
 class ManifestIndex:
     """Frames, rows and sequences of a manifest folder, as numpy arrays.
 
@@ -74,12 +84,12 @@ class ManifestIndex:
 
     def __init__(self, folder: str | os.PathLike, verify: bool = True) -> None:
         self.folder = Path(folder)
-        self.info = load_info(self.folder)
+        self.info = ManifestInfo.load(self.folder)
         table = read_manifest(self.folder, verify=verify)
-        self.n_joints = len(self.info["joint_set"]["joints"])
-        self.fps = float(self.info["fps"])
-        self.occluded_label = str(self.info.get("occluded_label", "occluded"))
-        self.future_offsets = tuple(float(v) for v in self.info.get("future_offsets_s", ()))
+        self.n_joints = self.info.joint_set.n_joints
+        self.fps = self.info.fps
+        self.occluded_label = self.info.occluded_label
+        self.future_offsets = self.info.future_offsets_s
         j = self.n_joints
 
         sequence = table.column("sequence").to_numpy(zero_copy_only=False)
@@ -131,11 +141,11 @@ class ManifestIndex:
             [ids.get(v, IGNORE_INDEX) for v in originals], dtype=np.int64
         )
 
-        params = self.info.get("stages", {}).get("occlusion", {}).get("params", {})
-        tol = params.get("occlusion", {}).get("future_tolerance_s")
+        # The matching window the pipeline's future targets were made with.
+        tol = self.info.occlusion.future_tolerance_s
         self.tolerance = np.array(
             [
-                float(tol) if tol is not None else frame_tolerance(self.timestamp[a:b], self.fps)
+                tol if tol is not None else default_tolerance(self.timestamp[a:b], self.fps)
                 for a, b in zip(self.sequence_start, self.sequence_stop, strict=True)
             ]
         )
@@ -154,15 +164,9 @@ class ManifestIndex:
         after = np.zeros((f, d), dtype=bool)
         for s, (a, b) in enumerate(zip(self.sequence_start, self.sequence_stop, strict=True)):
             t = self.timestamp[a:b]
-            tol = self.tolerance[s] + 1e-9  # exact frame-grid offsets must not miss by rounding
-            target = t[:, None] + deltas[None]
-            right = np.clip(np.searchsorted(t, target), 0, len(t) - 1)
-            left = np.clip(right - 1, 0, len(t) - 1)
-            pick = np.where(np.abs(t[left] - target) <= np.abs(t[right] - target), left, right)
-            frame[a:b] = a + pick
-            found[a:b] = np.abs(t[pick] - target) <= tol
-            before[a:b] = target < t[0] - tol
-            after[a:b] = target > t[-1] + tol
+            hit = nearest_frames(t, t[:, None] + deltas[None], self.tolerance[s])
+            frame[a:b] = a + hit.frame
+            found[a:b], before[a:b], after[a:b] = hit.found, hit.before, hit.after
         return TimeLookup(frame, found, before, after)
 
     def horizon_columns(self, horizons: tuple[float, ...]) -> np.ndarray | None:

@@ -24,7 +24,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from hmpo.atomic import atomic_write_bytes, atomic_write_text
 from hmpo.loaders.dataset import BACKGROUND_DEPTH
+from hmpo.loaders.window import render_window
 from hmpo.renderers import depth_to_u16
 
 if TYPE_CHECKING:
@@ -37,7 +39,8 @@ _COLOUR = ("colour", "occlusion_colour")
 
 def image_params(dataset: OcclusionDataset) -> dict:
     """Everything the rendered crops depend on (a prerendered folder must match it)."""
-    sequences = json.dumps(dataset.index.info["sequences"], sort_keys=True).encode()
+    # The file's own entries, hashed as written, so that existing prerendered folders match.
+    sequences = json.dumps(dataset.index.info.raw["sequences"], sort_keys=True).encode()
     return {
         "format_version": FORMAT_VERSION,
         "manifest_sha256": hashlib.sha256(sequences).hexdigest(),
@@ -94,7 +97,10 @@ class _Writer:
             for channel, image in ds.render(frame_row, crop).items():
                 ext = _ext(channel, self.colour_format)
                 path = _file(self.folder, row, frame_row, channel, ext)
-                path.write_bytes(_encode(channel, image, ext, self.jpeg_quality))
+                # No fsync per crop: the folder is a cache of renders, made again from the
+                # manifests, and is only read once its meta file is written (last).
+                data = _encode(channel, image, ext, self.jpeg_quality)
+                atomic_write_bytes(path, data, durable=False)
                 written += 1
         return written
 
@@ -133,7 +139,7 @@ def prerender(
         "files": files,
     }
     # Written last: a folder without it is an unfinished run.
-    (folder / META_FILE).write_text(json.dumps(meta, indent=1, sort_keys=True))
+    atomic_write_text(folder / META_FILE, json.dumps(meta, indent=1, sort_keys=True))
     return folder
 
 
@@ -163,10 +169,9 @@ class PrerenderedImages:
         i = np.searchsorted(self.rows, row)
         if i == len(self.rows) or self.rows[i] != row:
             raise KeyError(f"{self.folder}: manifest row {row} was not prerendered")
-        frames = {}
-        for frame_row in dict.fromkeys(window.tolist()):
-            frames[frame_row] = {c: self._read(row, frame_row, c) for c in channels}
-        return {c: np.stack([frames[r][c] for r in window.tolist()]) for c in channels}
+        return render_window(
+            window.tolist(), lambda r: {c: self._read(row, r, c) for c in channels}, channels
+        )
 
     def _read(self, row: int, frame_row: int, channel: str) -> np.ndarray:
         path = _file(self.folder, row, frame_row, channel, _ext(channel, self.colour_format))

@@ -16,7 +16,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from hmpo.command import key_value
+from hmpo.command import READER_KEYS, add_set_option
+from hmpo.formatting import format_number
 from hmpo.loaders.base import get_reader, reader_names
 from hmpo.loaders.motion import MOVING_SPEED, motion_statistics
 from hmpo.loaders.sequence import Sequence
@@ -167,27 +168,24 @@ def format_inspection(report: dict) -> str:
 
 def format_motion(figures: dict) -> str:
     """The ``motion`` entry of a report as three lines."""
-
-    def f(v, digits: int = 2) -> str:
-        return "-" if v is None else f"{v:.{digits}f}"
-
     errors = ", ".join(
-        f"{h} s {f(v, 1)}" for h, v in figures["zero_velocity_cm_by_horizon"].items()
+        f"{h} s {format_number(v, 1)}" for h, v in figures["zero_velocity_cm_by_horizon"].items()
     )
     return "\n".join(
         [
             f"motion ({figures['frame_pairs']} frame pairs): zero-velocity error (cm) {errors}",
-            f"  mean joint speed median {f(figures['joint_speed_median'])} / p90 "
-            f"{f(figures['joint_speed_p90'])} m/s; root speed median "
-            f"{f(figures['root_speed_median'])} / p90 {f(figures['root_speed_p90'])} m/s",
+            f"  mean joint speed median {format_number(figures['joint_speed_median'])} / p90 "
+            f"{format_number(figures['joint_speed_p90'])} m/s; root speed median "
+            f"{format_number(figures['root_speed_median'])} / p90 "
+            f"{format_number(figures['root_speed_p90'])} m/s",
             f"  share of frame pairs with the root above {MOVING_SPEED} m/s: "
-            f"{f(figures['moving_share'])}",
+            f"{format_number(figures['moving_share'])}",
         ]
     )
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``hmpo inspect --dataset NAME --root DIR [--json] [--motion] [--param KEY=VALUE ...]``."""
+    """``hmpo inspect --dataset NAME --root DIR [--json] [--motion] [--set reader.KEY=VALUE]``."""
     parser = argparse.ArgumentParser(prog="hmpo inspect", description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", required=True, choices=reader_names())
     parser.add_argument("--root", required=True, type=Path, help="dataset root directory")
@@ -197,13 +195,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="add motion statistics: zero-velocity error by horizon, joint and root speeds",
     )
-    parser.add_argument(
-        "--param",
-        action="append",
-        type=key_value,
-        default=[],
-        metavar="KEY=VALUE",
-        help="reader parameter, e.g. fps=6 or x_right=false (JSON values)",
+    add_set_option(
+        parser,
+        "reader parameter, e.g. reader.fps=6 or reader.x_right=false",
+        prefix=READER_KEYS,
+        renamed=("--param",),
     )
     parser.add_argument(
         "--verify-images",
@@ -211,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         help="decode every image fully (default: cheap header checks)",
     )
     args = parser.parse_args(argv)
-    params = dict(args.param) | ({"verify_images": True} if args.verify_images else {})
+    params = dict(args.set) | ({"verify_images": True} if args.verify_images else {})
     report = inspect_dataset(args.dataset, args.root, motion=args.motion, **params)
     if args.json:
         print(json.dumps(report, indent=2, default=str))

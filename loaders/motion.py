@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpo.formatting import format_number
 from hmpo.loaders.sequence import Sequence
 from hmpo.skeletons import get_joint_set
 
@@ -208,10 +209,6 @@ def _zero_velocity_label(name: str) -> str:
     return f"zero-velocity error at {name.partition('@')[2]} s (cm)"
 
 
-def _fmt(v: float | None, digits: int) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
-
-
 def motion_table(root: str | Path, reference: dict, dataset: str = "demo") -> str:
     """Markdown: the figures of the dataset at ``root`` (read through its reader) beside
     ``reference``'s, the ratio and whether it lies within the reference's band.
@@ -231,9 +228,8 @@ def motion_table(root: str | Path, reference: dict, dataset: str = "demo") -> st
     ]
     for name, row in compare_motion(stats, reference).items():
         verdict = {None: "-", True: "yes", False: "**no**"}[row["within_band"]]
-        rows.append(
-            f"| {_LABELS.get(name) or _zero_velocity_label(name)} | {_fmt(row['measured'], 2)} | "
-            f"{_fmt(row['reference'], 2)} | {_fmt(row['ratio'], 2)} | {verdict} |"
-        )
+        figures = " | ".join(format_number(row[k], 2) for k in ("measured", "reference", "ratio"))
+        label = _LABELS.get(name) or _zero_velocity_label(name)
+        rows.append(f"| {label} | {figures} | {verdict} |")
     source = reference.get("source")
     return "\n".join(rows) + (f"\n\nReal recordings: {source}." if source else "")

@@ -90,14 +90,23 @@ def info_version(info: dict) -> int:
 
 
 def load_info(folder: str | os.PathLike) -> dict:
-    """The checked contents of ``<folder>/info.json`` (ManifestError if absent or unreadable)."""
+    """The checked contents of ``<folder>/info.json`` (ManifestError if absent or unreadable);
+    :meth:`hmpo.manifests.metadata.ManifestInfo.load` gives them typed."""
     path = Path(folder) / INFO_FILE
     try:
-        info = json.loads(path.read_text())
+        return read_info_file(path)
     except FileNotFoundError:
         raise ManifestError(
             str(path), "no info.json: not a manifest folder, or the job has not finished"
         ) from None
+
+
+def read_info_file(path: str | os.PathLike) -> dict:
+    """The checked contents of the info file at ``path`` (also the one a run sets aside);
+    FileNotFoundError if there is none, ManifestError if it is not a readable info."""
+    path = Path(path)
+    try:
+        info = json.loads(path.read_text())
     except json.JSONDecodeError as error:
         raise ManifestError(str(path), f"not valid JSON ({error})") from None
     return check_info(info, str(path))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from hmpo.manifests.info import load_info
+from hmpo.manifests.metadata import ManifestInfo
 from hmpo.manifests.parquet import read_manifest_file
 from hmpo.manifests.schema import STAGE_ALIASES, STAGES, ManifestError, stage_schema
 
@@ -34,18 +34,18 @@ def manifest_files(
     """
     folder = Path(folder)
     stage = _stage(stage)
-    info = load_info(folder)
-    if not info["sequences"]:
+    info = ManifestInfo.load(folder)
+    if not info.sequences:
         raise ManifestError(
             str(folder), "the product holds no sequences (info.json lists none; see report.json)"
         )
     wanted = None if sequences is None else set(sequences)
     out = []
-    for entry in info["sequences"]:
-        if wanted is not None and entry["name"] not in wanted:
+    for entry in info.sequences:
+        if wanted is not None and entry.name not in wanted:
             continue
-        record = entry["files"][stage]
-        out.append((entry["name"], folder / record["path"], record["sha256"]))
+        record = entry.files[stage]
+        out.append((entry.name, folder / record.path, record.sha256))
     if wanted is not None:
         unknown = wanted - {name for name, _, _ in out}
         if unknown:
@@ -58,7 +58,7 @@ def read_sequence_manifest(
 ) -> pa.Table:
     """One sequence's validated table of ``stage``."""
     [(name, path, sha)] = manifest_files(folder, stage, [sequence])
-    return _read(path, _stage(stage), sha if verify else None, load_info(folder))
+    return _read(path, _stage(stage), sha if verify else None, ManifestInfo.load(folder))
 
 
 def read_manifest(
@@ -75,9 +75,9 @@ def read_manifest(
     ``columns`` selects columns after validation; ``verify`` checks each file's sha256.
     """
     stage = _stage(stage)
-    info = load_info(folder)
+    info = ManifestInfo.load(folder)
     files = manifest_files(folder, stage, sequences)
-    n_joints = len(info["joint_set"]["joints"])
+    n_joints = info.joint_set.n_joints
     tables = [_read(path, stage, sha if verify else None, info) for _, path, sha in files]
     if not tables:
         table = stage_schema(stage, n_joints).empty_table()
@@ -86,7 +86,7 @@ def read_manifest(
     return table.select(columns) if columns is not None else table
 
 
-def _read(path: Path, stage: str, sha256: str | None, info: dict) -> pa.Table:
+def _read(path: Path, stage: str, sha256: str | None, info: ManifestInfo) -> pa.Table:
     if sha256 is not None:
         try:
             digest = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -94,4 +94,4 @@ def _read(path: Path, stage: str, sha256: str | None, info: dict) -> pa.Table:
             raise ManifestError(str(path), "listed in info.json but missing") from None
         if digest != sha256:
             raise ManifestError(str(path), "contents differ from the sha256 in info.json")
-    return read_manifest_file(path, stage, len(info["joint_set"]["joints"]))
+    return read_manifest_file(path, stage, info.joint_set.n_joints)

@@ -17,6 +17,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from hmpo.action_kinds import KINDS
+from hmpo.labels import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_VISIBLE, OCCLUDED, OUTSIDE, VISIBLE
+
 SCHEMA_VERSION = 1
 # Versions this code reads. A newer file needs a newer hmpo; an older one, a migration.
 READABLE_VERSIONS = frozenset({1})
@@ -31,13 +34,8 @@ META_VERSION = b"hmpo.schema_version"
 META_STAGE = b"hmpo.stage"
 META_JOINTS = b"hmpo.n_joints"
 
-# Per-joint states, as hmpo.renderers.occlusion.JointState (repeated here so that reading a
-# manifest never imports the renderer).
-VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2
+# The values of joint_state and future_visibility are the labelling rules' (hmpo.labels).
 JOINT_STATE_NAMES = {VISIBLE: "visible", OCCLUDED: "occluded", OUTSIDE: "outside"}
-# future_visibility values: 1 seen, 0 hidden (occluded or outside), -1 no frame at that time.
-FUTURE_VISIBLE, FUTURE_HIDDEN, FUTURE_NONE = 1, 0, -1
-ACTION_KINDS = ("hand", "whole_body")
 
 
 class ManifestError(ValueError):
@@ -234,8 +232,8 @@ def _check_values(table: pa.Table, stage: str, where: str) -> None:
         if not np.all((conf >= 0) & (conf <= 1)):
             raise ManifestError(where, "confidence outside [0, 1]")
         kinds = set(pc.unique(table.column("action_kind")).to_pylist())
-        if not kinds <= set(ACTION_KINDS):
-            raise ManifestError(where, f"unknown action kinds {sorted(kinds - set(ACTION_KINDS))}")
+        if not kinds <= set(KINDS):
+            raise ManifestError(where, f"unknown action kinds {sorted(kinds - set(KINDS))}")
     if "robot_q" in table.column_names:
         q = table.column("robot_q").combine_chunks()
         if stage == "folds":

@@ -228,17 +228,3 @@ def load_config(
         if v not in VARIANTS:
             raise KeyError(f"unknown variant {v!r} in eval.variants")
     return config
-
-
-def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """``["train.epochs=2", "backbone.weights=null"]`` -> dict, values read as JSON when they parse."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ValueError(f"override {item!r} is not KEY=VALUE")
-        try:
-            out[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key] = raw
-    return out

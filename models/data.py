@@ -1,5 +1,5 @@
 """Where samples come from: a manifest folder (``hmpo.loaders.dataset.OcclusionDataset``) or
-``synthetic:N`` (:class:`hmpo.models.synthetic.SyntheticOcclusionDataset`), behind one call.
+``synthetic:N`` (:class:`hmpo.testing.samples.SyntheticOcclusionDataset`), behind one call.
 
 Also the few facts the training and evaluation code needs from a dataset,
 whichever kind: its name, the fold of each sample, the history time step.
@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from hmpo.manifests import INFO_FILE, ManifestInfo
 from hmpo.models.config import DataConfig
 
 SYNTHETIC_PREFIX = "synthetic:"
@@ -35,7 +36,7 @@ def make_dataset(
     """The samples of ``source`` (manifest folder or ``synthetic:N``) for one split and fold."""
     channels = tuple(channels)
     if is_synthetic(source):
-        from hmpo.models.synthetic import SyntheticOcclusionDataset
+        from hmpo.testing.samples import SyntheticOcclusionDataset
 
         n = int(str(source)[len(SYNTHETIC_PREFIX) :] or 64)
         return SyntheticOcclusionDataset(
@@ -62,11 +63,9 @@ def dataset_name(source: str) -> str:
         return "synthetic"
     path = Path(source)
     try:
-        info = json.loads((path / "info.json").read_text())
-        name = info.get("dataset")
-    except (OSError, ValueError):
-        name = None
-    return str(name or path.name)
+        return ManifestInfo.load(path).dataset or path.name
+    except (OSError, ValueError):  # not a manifest folder (ManifestError included)
+        return path.name
 
 
 def source_digest(source: str) -> str:
@@ -77,7 +76,8 @@ def source_digest(source: str) -> str:
     else:
         path = Path(source)
         try:
-            info = json.loads((path / "info.json").read_bytes())
+            # The file's contents whatever they hold (not ManifestInfo, which checks them).
+            info = json.loads((path / INFO_FILE).read_bytes())
         except (OSError, ValueError):
             info = None
         if isinstance(info, dict):

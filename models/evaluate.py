@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hmpo.command import add_set_option
 from hmpo.models.ablation import blank_features, blanked_batches, blanked_summary
 from hmpo.models.baselines import (
     BASELINES,
@@ -37,10 +38,12 @@ from hmpo.models.baselines import (
     tune_baseline,
 )
 from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_device
-from hmpo.models.config import Config, load_config, parse_overrides
+from hmpo.models.config import Config, load_config
 from hmpo.models.data import dataset_name, make_dataset
-from hmpo.models.features import SampleStore
+from hmpo.models.factory import build_encoder
+from hmpo.models.features import DEFAULT_CACHE, SampleStore
 from hmpo.models.goals import goals, goals_table
+from hmpo.models.loading import default_out, load_trained
 from hmpo.models.losses import joint_valid_mask
 from hmpo.models.metrics import (
     error_distance,
@@ -61,20 +64,13 @@ from hmpo.models.report import (
     probe_table,
     write_report,
 )
-from hmpo.models.train import (
-    DEFAULT_CACHE,
-    build_encoder,
-    default_out,
-    load_trained,
-    pick_device,
-    train_run,
-)
+from hmpo.models.train import pick_device, train_run
 from hmpo.models.variants import VARIANTS, get_variant
 from hmpo.skeletons import JointSet, get_joint_set
 
 
 def _joint_set(name: str) -> JointSet:
-    from hmpo.models.synthetic import SYNTHETIC_JOINTS
+    from hmpo.testing.samples import SYNTHETIC_JOINTS
 
     return SYNTHETIC_JOINTS if name == SYNTHETIC_JOINTS.name else get_joint_set(name)
 
@@ -163,14 +159,6 @@ def _blank_sets(channels: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
     if len(channels) > 1:
         sets.update({c: (c,) for c in channels})
     return sets
-
-
-def _run_dir(
-    train_root: str | os.PathLike | None, config: Config, source: str, variant: str, fold: int
-) -> Path:
-    if train_root is None:
-        return default_out(config, source, variant, fold)
-    return Path(train_root) / config.name / dataset_name(source) / variant / f"fold{fold}"
 
 
 def _silent(*_args) -> None:
@@ -272,7 +260,7 @@ def evaluate_dataset(
     if cached and device.type == "cpu" and config.eval.train_workers > 1:
         t1 = time.perf_counter()
         runs = [
-            (v.name, fold, _run_dir(train_root, config, source, v.name, fold))
+            (v.name, fold, default_out(config, source, v.name, fold, train_root))
             for fold in config.eval.folds
             for v in variants
         ]
@@ -323,7 +311,7 @@ def evaluate_dataset(
             pools[b].add(err=err, **common)
         timing["baselines_s"] += time.perf_counter() - t1
         for v in variants:
-            run_dir = _run_dir(train_root, config, source, v.name, fold)
+            run_dir = default_out(config, source, v.name, fold, train_root)
             t2 = time.perf_counter()
             summary = train_run(
                 source, config, v.name, fold, run_dir, str(device), cache_dir, log=log, store=store
@@ -534,14 +522,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", nargs="+", default=None, metavar="MODEL",
                    help="evaluate only these variants and baselines (e.g. --models ekf "
                         "ekf_tuned zero_velocity: baselines alone, nothing trained)")  # fmt: skip
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_set_option(p, "config override, e.g. train.epochs=2")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hmpo eval``."""
     args = build_parser().parse_args(argv)
-    overrides = parse_overrides(args.set)
+    overrides = dict(args.set)
     if args.folds is not None:
         overrides["eval.folds"] = args.folds
     if args.variants is not None:

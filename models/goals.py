@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hmpo.formatting import format_number
+
 PROBE_GAIN = 0.5
 AUC_FIRST, AUC_LAST = 0.8, 0.7
 HMPO_REDUCTION = 0.15
@@ -47,7 +49,7 @@ def _probe_goals(d: dict) -> list[Goal]:
         out.append(
             Goal(
                 f"feature probe {channel} -> {target}: gain >= {PROBE_GAIN}",
-                "-" if gain is None else f"{gain:.3f}",
+                format_number(gain, 3),
                 None if gain is None else gain >= PROBE_GAIN,
             )
         )

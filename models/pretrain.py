@@ -43,7 +43,8 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from hmpo.atomic import atomic_write_bytes
-from hmpo.models.config import Config, DataConfig, load_config, parse_overrides
+from hmpo.command import add_set_option
+from hmpo.models.config import Config, DataConfig, load_config
 from hmpo.models.data import collate, dataset_name, make_dataset, source_digest
 from hmpo.models.network import ImageEncoder
 from hmpo.models.probe import probe_targets
@@ -276,7 +277,7 @@ def train_encoder(
     log=print,
 ) -> tuple[ImageEncoder, list[dict]]:
     """One channel's encoder, trained from its seeded initialisation on ``train_idx``."""
-    from hmpo.models.train import build_encoder
+    from hmpo.models.factory import build_encoder  # here: the factory imports this module
 
     plain = dataclasses.replace(config.backbone, weights=None, pretrained=None)
     encoder = build_encoder(dataclasses.replace(config, backbone=plain), channel)
@@ -379,14 +380,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--channels", nargs="+", default=list(IMAGE_CHANNELS))
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_set_option(p, "config override, e.g. train.seed=1")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hmpo pretrain``."""
     args = build_parser().parse_args(argv)
-    config = load_config(args.config, parse_overrides(args.set))
+    config = load_config(args.config, dict(args.set))
     try:
         pretrain(args.manifests, config, args.out, args.disjoint_from, args.epochs, args.channels)
     except LeakError as exc:

@@ -27,7 +27,8 @@ import math
 import os
 from pathlib import Path
 
-from hmpo.atomic import atomic_write_text
+from hmpo.atomic import atomic_save_figure, atomic_write_text
+from hmpo.formatting import MISSING, format_number
 from hmpo.models.goals import goals_table
 from hmpo.models.metrics import relative_reduction
 from hmpo.reference import PAPER
@@ -70,10 +71,12 @@ def stronger(models: dict, family: str) -> str | None:
     return min(members, key=lambda m: models[m]["err_cm_3s_mean"]) if members else None
 
 
-def _fmt(mean: float | None, std: float | None = None, digits: int = 1) -> str:
-    if mean is None:
-        return "-"
-    return f"{mean:.{digits}f}" + (f" ({std:.{digits}f})" if std is not None else "")
+def _mean_std(mean: float | None, std: float | None) -> str:
+    """A table cell "mean (std)", one decimal; the mean alone when there is no std."""
+    text = format_number(mean, 1)
+    if std is None or text == MISSING:
+        return text
+    return f"{text} ({format_number(std, 1)})"
 
 
 def error_table(results: dict) -> str:
@@ -92,7 +95,7 @@ def error_table(results: dict) -> str:
                 continue
             label = s["label"]
             for suffix in ("", "_occluded", "_visible"):
-                row.append(_fmt(s[f"err_cm_3s_mean{suffix}"], s[f"err_cm_3s_std{suffix}"]))
+                row.append(_mean_std(s[f"err_cm_3s_mean{suffix}"], s[f"err_cm_3s_std{suffix}"]))
         lines.append("| " + " | ".join([label or m] + row) + " |")
     return "\n".join(lines)
 
@@ -112,10 +115,10 @@ def accuracy_table(results: dict) -> str:
                 continue
             label, is_net = s["label"], True
             row += [
-                _fmt(s["accuracy"], s["accuracy_std"]),
-                _fmt(s["accuracy_occluded"]),
-                _fmt(s["accuracy_visible"]),
-                _fmt(s.get("occlusion_joint_accuracy")),
+                _mean_std(s["accuracy"], s["accuracy_std"]),
+                format_number(s["accuracy_occluded"], 1),
+                format_number(s["accuracy_visible"], 1),
+                format_number(s.get("occlusion_joint_accuracy"), 1),
             ]
         if is_net:
             lines.append("| " + " | ".join([label or m] + row) + " |")
@@ -140,7 +143,7 @@ def occlusion_table(results: dict) -> str:
             auc = s.get("occlusion_auc_by_horizon") or [None] * len(horizons)
             skill = s.get("occlusion_brier_skill_by_horizon") or [None] * len(horizons)
             cells = [
-                f"{_fmt(a, digits=2)} / {_fmt(b, digits=2)}"
+                f"{format_number(a, 2)} / {format_number(b, 2)}"
                 for a, b in zip(auc, skill, strict=True)
             ]
             lines.append("| " + " | ".join([s["label"]] + cells) + " |")
@@ -148,7 +151,7 @@ def occlusion_table(results: dict) -> str:
         if base:
             lines.append(
                 "| hidden rate (training folds) | "
-                + " | ".join(_fmt(b, digits=3) for b in base)
+                + " | ".join(format_number(b, 3) for b in base)
                 + " |"
             )
     return "\n".join(lines)
@@ -200,16 +203,20 @@ def blanking_table(results: dict) -> str:
             b = s["blanked"]
             by = b.get("by_channel", {})
             cells = [
-                _fmt(s.get("err_cm_3s_mean")),
-                _fmt(b.get("err_cm_3s_mean")),
-                _fmt(b.get("drop_cm_3s")),
-            ] + [_fmt(by[c].get("drop_cm_3s")) if c in by else "-" for c in IMAGE_CHANNELS]
+                format_number(s.get("err_cm_3s_mean"), 1),
+                format_number(b.get("err_cm_3s_mean"), 1),
+                format_number(b.get("drop_cm_3s"), 1),
+            ] + [
+                format_number(by[c].get("drop_cm_3s"), 1) if c in by else MISSING
+                for c in IMAGE_CHANNELS
+            ]
             lines.append("| " + " | ".join([s["label"]] + cells) + " |")
         check = blanking_worse(d["models"])
         if check:
             lines += [
                 "",
-                f"{BLANKING_RULE} Smallest drop {_fmt(check['blanking_min_drop_cm_3s'])} cm: "
+                f"{BLANKING_RULE} Smallest drop "
+                f"{format_number(check['blanking_min_drop_cm_3s'], 1)} cm: "
                 f"**{check['blanking_verdict']}**.",
             ]
     return "\n".join(lines)
@@ -230,7 +237,7 @@ def probe_table(results: dict) -> str:
         head = [name] + targets
         lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for c, by in probes.items():
-            cells = [_fmt(by[t].get("gain"), digits=2) if t in by else "-" for t in targets]
+            cells = [format_number(by[t].get("gain"), 2) if t in by else MISSING for t in targets]
             lines.append("| " + " | ".join([c] + cells) + " |")
     if not any_probe:
         lines += ["", "_No probe: no cached features, no camera (synthetic) or < 3 folds._"]
@@ -322,9 +329,9 @@ def claims_text(results: dict) -> str:
             if f"{key}_reduction_pct" not in c:
                 continue
             red, occ = c[f"{key}_reduction_pct"], c[f"{key}_reduction_pct_occluded"]
-            folds = ", ".join(_fmt(r, digits=0) for r in c[f"{key}_reduction_pct_by_fold"])
+            folds = ", ".join(format_number(r, 0) for r in c[f"{key}_reduction_pct_by_fold"])
             by_h = ", ".join(
-                f"{h:g} s {_fmt(r, digits=0)}%"
+                f"{h:g} s {format_number(r, 0)}%"
                 for h, r in zip(
                     results["horizons_s"], c[f"{key}_reduction_pct_by_horizon"], strict=True
                 )
@@ -332,22 +339,25 @@ def claims_text(results: dict) -> str:
             against = ""
             members = c.get(f"{key}_reduction_pct_by_member")
             if members:
-                each = ", ".join(f"`{e}` {_fmt(r)}%" for e, r in members.items())
+                each = ", ".join(f"`{e}` {format_number(r, 1)}%" for e, r in members.items())
                 against = f" (the stronger member, `{c[f'{key}_against']}`; by member: {each})"
             lines.append(
-                f"- HMPO vs {what}{against}: 3 s error reduced by {_fmt(red)}% (occluded frames "
-                f"{_fmt(occ)}%; per fold {folds}); paper {c[f'{key}_paper_pct']:.0f}%: "
+                f"- HMPO vs {what}{against}: 3 s error reduced by {format_number(red, 1)}% "
+                f"(occluded frames {format_number(occ, 1)}%; per fold {folds}); paper "
+                f"{c[f'{key}_paper_pct']:.0f}%: "
                 f"**{verdict(red, c[f'{key}_paper_pct'])}**. By horizon: {by_h}"
             )
         if "accuracy_occluded_gain_pp" in c:
             gains = c["accuracy_occluded_gain_pp_by_fold"]
-            folds = ", ".join(_fmt(g) for g in gains)
+            folds = ", ".join(format_number(g, 1) for g in gains)
             gain, paper = c.get("accuracy_occluded_gain_pct"), PAPER["accuracy_occluded_gain_pct"]
             lines.append(
-                f"- action accuracy on occluded frames: HMPO {_fmt(c['accuracy_occluded_hmpo'])}% vs "
-                f"baseline {_fmt(c['accuracy_occluded_baseline'])}% "
-                f"({_fmt(gain)}% relative, "
-                f"{_fmt(c['accuracy_occluded_gain_pp'])} pp; per fold {folds} pp, better in "
+                f"- action accuracy on occluded frames: HMPO "
+                f"{format_number(c['accuracy_occluded_hmpo'], 1)}% vs "
+                f"baseline {format_number(c['accuracy_occluded_baseline'], 1)}% "
+                f"({format_number(gain, 1)}% relative, "
+                f"{format_number(c['accuracy_occluded_gain_pp'], 1)} pp; per fold {folds} pp, "
+                f"better in "
                 f"{c['accuracy_occluded_folds_better']} of {len(gains)} folds); paper "
                 f"+{paper:.0f}%: **{verdict(gain, paper)}**"
             )
@@ -355,7 +365,7 @@ def claims_text(results: dict) -> str:
             lines.append(
                 f"- blanking the images makes every image variant worse (not a paper claim; "
                 f"3 s error blanked - normal > 0 for every variant): smallest difference "
-                f"{_fmt(c['blanking_min_drop_cm_3s'])} cm: **{c['blanking_verdict']}**"
+                f"{format_number(c['blanking_min_drop_cm_3s'], 1)} cm: **{c['blanking_verdict']}**"
             )
     return "\n".join(lines)
 
@@ -406,8 +416,7 @@ def plot_error_vs_time(results: dict, name: str, path: str | os.PathLike) -> Pat
     axes[1].legend(fontsize=7, loc="upper left", ncol=2)
     fig.suptitle(f"{results['config']}: {results['protocol']}; {results['backbone']}", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
+    path = atomic_save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -420,20 +429,17 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
     header = (
         f"Config `{results['config']}`, {results['protocol']}. Backbone: {results['backbone']}.\n\n"
     )
-    paths["table_error"] = out / "table_error.md"
-    paths["table_error"].write_text(header + error_table(results) + "\n")
-    paths["table_accuracy"] = out / "table_accuracy.md"
-    paths["table_accuracy"].write_text(header + accuracy_table(results) + "\n")
     for key, table in (
+        ("table_error", error_table),
+        ("table_accuracy", accuracy_table),
         ("table_occlusion", occlusion_table),
         ("table_blanking", blanking_table),
         ("table_probe", probe_table),
         ("table_goals", goals_table),
     ):
-        paths[key] = out / f"{key}.md"
-        paths[key].write_text(header + table(results) + "\n")
-    paths["claims"] = out / "claims.md"
-    paths["claims"].write_text(header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n")
+        paths[key] = atomic_write_text(out / f"{key}.md", header + table(results) + "\n")
+    claims_md = header + VERDICT_RULE + "\n\n" + claims_text(results) + "\n"
+    paths["claims"] = atomic_write_text(out / "claims.md", claims_md)
     for name in results["datasets"]:
         paths[f"plot_{name}"] = plot_error_vs_time(results, name, out / f"error_vs_time_{name}.png")
     paths["results"] = out / "results.json"

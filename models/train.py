@@ -36,6 +36,7 @@ import torch.distributed as dist
 from torch import nn
 
 from hmpo.atomic import atomic_write_text
+from hmpo.command import add_set_option
 from hmpo.models.batches import (
     CachedBatches,
     dataset_batches,
@@ -44,68 +45,20 @@ from hmpo.models.batches import (
     pose_priors,
     to_device,
 )
-from hmpo.models.checkpoint import (
-    CHECKPOINT,
-    find_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-    set_rng_state,
-)
-from hmpo.models.config import Config, load_config, parse_overrides
+from hmpo.models.checkpoint import CHECKPOINT, find_checkpoint, save_checkpoint, set_rng_state
+from hmpo.models.config import Config, load_config
 from hmpo.models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
-from hmpo.models.features import SampleStore, encoder_digest
+from hmpo.models.factory import build_encoder, build_model
+from hmpo.models.features import DEFAULT_CACHE, SampleStore, encoder_digest
+from hmpo.models.loading import default_out, load_model_state, model_state
+
+# Re-exported for code written when it lived here; the project imports it from
+# hmpo.models.loading, which does not import the trainer.
+from hmpo.models.loading import load_trained as load_trained
 from hmpo.models.losses import hmpo_loss, joint_valid_mask
 from hmpo.models.metrics import error_distance
-from hmpo.models.network import HMPONet, ImageEncoder
-from hmpo.models.pretrain import load_pretrained, load_pretrained_encoder
-from hmpo.models.resnet import load_torchvision_weights
-from hmpo.models.variants import IMAGE_CHANNELS, get_variant
-
-DEFAULT_CACHE = Path("runs/cache/features")
-
-
-def _channel_seed(seed: int, channel: str) -> int:
-    return int(seed) * 1009 + 1 + IMAGE_CHANNELS.index(channel)
-
-
-def build_encoder(config: Config, channel: str) -> ImageEncoder:
-    """The image encoder of ``channel``: the same weights in every variant (seeded by channel)."""
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(_channel_seed(config.train.seed, channel))
-        enc = ImageEncoder(channel, config.backbone.width, config.backbone.features)
-    if config.backbone.weights and config.backbone.pretrained:
-        raise ValueError("backbone.weights and backbone.pretrained exclude each other")
-    if config.backbone.weights:
-        load_torchvision_weights(enc.backbone, config.backbone.weights)
-    if config.backbone.pretrained:
-        path = config.backbone.pretrained
-        load_pretrained_encoder(enc, load_pretrained(path), path, config.data.crop)
-    return enc
-
-
-def build_model(config: Config, variant_name: str, n_joints: int, n_classes: int) -> HMPONet:
-    """A seeded :class:`HMPONet`; its encoders are :func:`build_encoder`'s."""
-    variant = get_variant(variant_name)
-    backbone = config.backbone
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(config.train.seed)
-        model = HMPONet(
-            variant,
-            n_joints,
-            n_classes,
-            len(config.data.horizons),
-            backbone=type(backbone)(**{**backbone.__dict__, "weights": None}),
-            network=config.network,
-        )
-    model.backbone_trainable = backbone.is_trainable()
-    for c in variant.image_channels:
-        model.encoders[c].load_state_dict(build_encoder(config, c).state_dict())
-        model.encoders[c].requires_grad_(model.backbone_trainable)
-    return model
-
-
-def default_out(config: Config, source: str, variant: str, fold: int) -> Path:
-    return Path("runs/train") / config.name / dataset_name(source) / variant / f"fold{fold}"
+from hmpo.models.network import HMPONet
+from hmpo.models.variants import get_variant
 
 
 def pick_device(name: str) -> torch.device:
@@ -390,39 +343,6 @@ def _what_changed(old: dict, new: dict) -> str | None:
     return None
 
 
-def load_trained(out_dir: str | os.PathLike, config: Config, variant: str) -> HMPONet:
-    """The model of a finished run directory."""
-    ckpt = load_checkpoint(Path(out_dir) / CHECKPOINT)
-    if ckpt is None:
-        raise FileNotFoundError(f"no checkpoint in {out_dir}")
-    model = build_model(config, variant, int(ckpt["n_joints"]), len(ckpt["classes"]))
-    load_model_state(model, ckpt)
-    return model
-
-
-def model_state(model: HMPONet) -> dict[str, torch.Tensor]:
-    """The state to checkpoint: frozen backbones are left out (rebuilt from the seed or the
-    weights file, and checked against their digests on load), which keeps a run of the
-    default config at a few MB instead of 190 MB."""
-    state = model.state_dict()
-    if model.backbone_trainable:
-        return state
-    return {k: v for k, v in state.items() if not k.startswith("encoders.")}
-
-
-def load_model_state(model: HMPONet, ckpt: dict) -> None:
-    state = ckpt["model"]
-    if not any(k.startswith("encoders.") for k in state):
-        for c, digest in ckpt.get("encoder_digests", {}).items():
-            if encoder_digest(model.encoders[c]) != digest:
-                raise ValueError(f"the frozen {c} backbone differs from the checkpoint's")
-        state = {
-            **{k: v for k, v in model.state_dict().items() if k.startswith("encoders.")},
-            **state,
-        }
-    model.load_state_dict(state)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hmpo train", description=__doc__.split("\n\n")[0])
     p.add_argument("--manifests", default="data/manifests/demo",
@@ -433,8 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1, ...")
     p.add_argument("--out", default=None, help="run directory (default under runs/train)")
     p.add_argument("--cache-dir", default=str(DEFAULT_CACHE))
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override, e.g. train.epochs=2 (repeatable)")  # fmt: skip
+    add_set_option(p, "config override, e.g. train.epochs=2")
     p.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)
     return p
 
@@ -442,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hmpo train`` and ``torchrun -m hmpo.models.train``."""
     args = build_parser().parse_args(argv)
-    config = load_config(args.config, parse_overrides(args.set))
+    config = load_config(args.config, dict(args.set))
     world = int(os.environ.get("WORLD_SIZE", "1"))
     device = args.device
     if world > 1:

@@ -2,7 +2,8 @@
 
 Rows are augmented frames spread over the product, most of them with the arm hiding part
 of the person; the columns are the renderer's preview row (frame, overlay colour and
-depth, occlusion images, link mask, skeleton coloured by the stored joint states).
+depth, occlusion images, link mask, skeleton coloured by the stored joint states), under a
+row of column titles as in ``hmpo preview``.
 """
 
 from __future__ import annotations
@@ -10,12 +11,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 
+from hmpo.atomic import atomic_write_image
+from hmpo.labels import OCCLUDED
 from hmpo.loaders import get_reader
-from hmpo.manifests import load_info, read_manifest
-from hmpo.manifests.schema import OCCLUDED
+from hmpo.manifests import ManifestInfo, read_manifest
 
 
 def pick_rows(n_occluded: np.ndarray, n: int) -> np.ndarray:
@@ -36,16 +37,16 @@ def contact_sheet(
 ) -> np.ndarray:
     """The sheet as a BGR image; needs the raw dataset's images at ``root``."""
     from hmpo.renderers import RobotRenderer
-    from hmpo.renderers.preview import sheet_row
+    from hmpo.renderers.preview import sheet_header, sheet_row
 
-    info = load_info(manifest_dir)
-    reader = get_reader(info["dataset"], root, **info["reader"]["params"])
+    info = ManifestInfo.load(manifest_dir)
+    reader = get_reader(info.dataset, root, **info.reader_params)
     table = read_manifest(manifest_dir)
     table = table.filter(table.column("augmented"))
     rows = pick_rows(table.column("n_occluded").to_numpy(), n)
     if not len(rows):
         raise ValueError(f"{manifest_dir}: no augmented frames")
-    renderer = RobotRenderer(camera_stream=info["robot"]["camera_stream"])
+    renderer = RobotRenderer(camera_stream=info.robot.camera_stream)
     out = []
     for row in table.take(rows).to_pylist():
         if row["colour_path"] is None or row["depth_path"] is None:
@@ -65,14 +66,11 @@ def contact_sheet(
             sheet_row(render, frame, skeleton, reader.colour_camera, reader.joint_set.bones,
                       tile_width, label)
         )  # fmt: skip
-    return np.vstack(out)
+    return np.vstack([sheet_header(tile_width)] + out)
 
 
 def write_contact_sheet(
     manifest_dir: str | os.PathLike, root: str | os.PathLike, path: str | os.PathLike, n: int = 6
 ) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), contact_sheet(manifest_dir, root, n)):
-        raise OSError(f"could not write {path}")
-    return path
+    """Write :func:`contact_sheet` to ``path`` (its suffix names the format), atomically."""
+    return atomic_write_image(path, contact_sheet(manifest_dir, root, n))

@@ -6,13 +6,14 @@ the renderer's kernels once, not once per unit.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cached_property
 
+from hmpo.action_kinds import ActionKinds
 from hmpo.camera import PinholeCamera
 from hmpo.loaders import DatasetReader, get_reader
-from hmpo.pipeline.actions import ActionKinds
-from hmpo.pipeline.occlusion import OcclusionProbe
 from hmpo.pipeline.spec import JobSpec
+from hmpo.renderers.occlusion_probe import OcclusionProbe
 from hmpo.skeletons import JointSet
 
 _CACHE: dict[tuple, Context] = {}
@@ -54,19 +55,13 @@ class Context:
     @cached_property
     def controller_probe(self) -> OcclusionProbe:
         """The renderer at a reduced size, for the robot stage's occluded-share controller."""
-        o = self.spec.occlusion
-        return OcclusionProbe(
-            self.colour_camera, o.radius, o.margin, self.spec.motion.controller_width,
-            self.spec.camera_stream, o.detail,
-        )  # fmt: skip
+        params = replace(self.spec.occlusion, max_width=self.spec.motion.controller_width)
+        return OcclusionProbe(self.colour_camera, params, self.spec.camera_stream)
 
     @cached_property
     def label_probe(self) -> OcclusionProbe:
         """The renderer at the labelling size (default: the full colour image)."""
-        o = self.spec.occlusion
-        return OcclusionProbe(
-            self.colour_camera, o.radius, o.margin, o.max_width, self.spec.camera_stream, o.detail
-        )
+        return OcclusionProbe(self.colour_camera, self.spec.occlusion, self.spec.camera_stream)
 
     def dataset_params(self) -> dict:
         """What every stage's output depends on besides its own parameters."""

@@ -23,11 +23,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from hmpo.camera import point_along_ray
+from hmpo.labels import OCCLUDED
 from hmpo.pipeline import planning
-from hmpo.pipeline.occlusion import OcclusionProbe
+from hmpo.renderers.occlusion_probe import OcclusionProbe
 from hmpo.robot import TUCKED_ARM
-
-OCCLUDED = 1
 
 
 class MotionFailure(RuntimeError):
@@ -310,13 +310,12 @@ class _TaskStream:
             return None
         joints = self.human.at(np.array([t_aim]))[0]
         j = int(self.rng.integers(len(joints)))
-        ray = joints[j] - self.camera
-        distance = float(np.linalg.norm(ray))
+        distance = float(np.linalg.norm(joints[j] - self.camera))
         d = float(self.rng.uniform(*p.occluder_distance))
         if distance < d + 2 * p.human_clearance:
             self.rejected["person_too_close"] += 1
             return None
-        return self.camera + ray * (d / distance)
+        return point_along_ray(self.camera, joints[j], d)
 
     def _in_furniture(self, point: np.ndarray, margin: float) -> bool:
         obs = self.obstacles

@@ -15,11 +15,11 @@ from functools import lru_cache
 
 import numpy as np
 
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.checks import CheckResult, check_trajectory
 from hmpo.planner.config import PlannerConfig
 from hmpo.planner.geometry import Boxes, box_box
 from hmpo.planner.human import HumanMotion, HumanPrediction
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.optimizer import Planner
 from hmpo.planner.scenes import Scene, make_scene
 from hmpo.planner.trajectory import Trajectory

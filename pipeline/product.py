@@ -16,13 +16,13 @@ and writes the new one last; between the two, this module reads the previous one
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hmpo.manifests.info import INFO_FILE, check_info
+from hmpo.manifests.info import INFO_FILE
 from hmpo.manifests.layout import FAILURES_FILE, PREVIOUS_INFO_FILE, sequence_name, stage_dir
-from hmpo.manifests.schema import N_FOLDS, ManifestError
+from hmpo.manifests.metadata import ManifestInfo, SequenceEntry
+from hmpo.manifests.schema import N_FOLDS
 from hmpo.pipeline.context import Context, context_for
 from hmpo.pipeline.folds import assign_folds
 from hmpo.pipeline.registry import STAGE_ORDER, get_stage
@@ -43,16 +43,15 @@ class Carried:
     warnings: list[dict] = field(default_factory=list)
 
 
-def previous_info(out: str | Path) -> dict | None:
+def previous_info(out: str | Path) -> ManifestInfo | None:
     """The product's ``info.json``, or the one a running (or killed) job set aside; None if
     there is none or it is unreadable (then nothing is frozen or kept)."""
     for name in (INFO_FILE, PREVIOUS_INFO_FILE):
-        path = Path(out) / name
         try:
-            return check_info(json.loads(path.read_text()), str(path))
+            return ManifestInfo.from_file(Path(out) / name)
         except FileNotFoundError:
             continue
-        except (OSError, ValueError, ManifestError):
+        except (OSError, ValueError):  # ManifestError included
             return None
     return None
 
@@ -63,16 +62,13 @@ def frozen_folds(spec: JobSpec) -> dict[str, tuple[int, int]]:
         return {}
     frozen: dict[str, tuple[int, int]] = {}
     info = previous_info(spec.out)
-    try:
-        if (
-            info is not None
-            and info["dataset"] == spec.dataset
-            and int(info["seed"]) == int(spec.seed)
-            and int(info["folds"]["n_folds"]) == N_FOLDS
-        ):
-            frozen = {e["name"]: (int(e["fold"]), int(e["frames"])) for e in info["sequences"]}
-    except (KeyError, TypeError, ValueError):
-        frozen = {}
+    if (
+        info is not None
+        and info.dataset == spec.dataset
+        and info.seed == int(spec.seed)
+        and info.folds.n_folds == N_FOLDS
+    ):
+        frozen = {e.name: (e.fold, e.frames) for e in info.sequences}
     # A unit the product left out (it failed) keeps its folds outputs of an earlier run:
     # their fold stands, so a sequence that fails once does not change folds when it is back.
     params = sha256_json(get_stage("folds").params(context_for(spec)))
@@ -96,8 +92,8 @@ def carry_over(ctx: Context, results: dict[str, list[UnitResult]]) -> Carried:
     """``results`` plus the previous product's sequences this run did not attempt."""
     previous = previous_info(ctx.spec.out)
     attempted = {r.sequence for r in results.get("index", [])}
-    candidates = [] if previous is None else previous.get("sequences", [])
-    candidates = [e for e in candidates if e.get("name") not in attempted]
+    candidates = [] if previous is None else previous.sequences
+    candidates = [e for e in candidates if e.name not in attempted]
     if not candidates:
         return Carried(results)
     listed = set(ctx.reader.sequence_names())
@@ -105,7 +101,7 @@ def carry_over(ctx: Context, results: dict[str, list[UnitResult]]) -> Carried:
     kept: dict[str, list[UnitResult]] = {stage: [] for stage in STAGE_ORDER}
     gone, stale = [], []
     for entry in candidates:
-        name = entry["name"]
+        name = entry.name
         units = _kept_units(ctx, entry) if same and name in listed else None
         if units is None:
             (stale if name in listed else gone).append(name)
@@ -138,33 +134,33 @@ def _warning(reason: str, names: list[str], what: str) -> dict:
     }
 
 
-def _same_product(previous: dict, ctx: Context) -> bool:
+def _same_product(previous: ManifestInfo, ctx: Context) -> bool:
     """Whether the previous product was made from the same dataset, reader, seed and robot
     (the stages' own parameters are checked per unit)."""
     spec = ctx.spec
     try:
         return (
-            previous["dataset"] == spec.dataset
-            and int(previous["seed"]) == int(spec.seed)
-            and sha256_json(previous["reader"]["params"]) == sha256_json(spec.reader_params)
-            and previous["robot"]["description_hash"] == ctx.robot_description_hash
-            and previous["joint_set"]["name"] == ctx.joint_set.name
-            and sha256_json(previous["camera"]["colour"])
+            previous.dataset == spec.dataset
+            and previous.seed == int(spec.seed)
+            and sha256_json(previous.reader_params) == sha256_json(spec.reader_params)
+            and previous.robot.description_hash == ctx.robot_description_hash
+            and previous.joint_set.name == ctx.joint_set.name
+            and sha256_json(previous.camera.colour.to_dict())
             == sha256_json(ctx.colour_camera.to_dict())
         )
-    except (KeyError, TypeError, ValueError):
+    except (TypeError, ValueError):  # parameters that are not JSON
         return False
 
 
-def _kept_units(ctx: Context, entry: dict) -> list[UnitResult] | None:
+def _kept_units(ctx: Context, entry: SequenceEntry) -> list[UnitResult] | None:
     """Skipped results for every stage of a previous product's sequence; None if any of its
     files changed or was made with other stage parameters."""
-    name, out = entry["name"], ctx.spec.out
+    name, out = entry.name, ctx.spec.out
     units = []
     try:
         for stage in STAGE_ORDER:
             sidecar = complete(out, stage, name)
-            if sidecar is None or sidecar.get("output_sha256") != entry["files"][stage]["sha256"]:
+            if sidecar is None or sidecar.get("output_sha256") != entry.files[stage].sha256:
                 return None
             if sidecar.get("params_sha256") != sha256_json(get_stage(stage).params(ctx)):
                 return None

@@ -20,7 +20,6 @@ full disk or a read-only folder) terminates its workers at once and puts the pre
 from __future__ import annotations
 
 import fcntl
-import json
 import os
 import time
 from collections.abc import Iterable, Iterator
@@ -39,6 +38,7 @@ from hmpo.manifests.layout import (
     REPORT_FILE,
     stage_dir,
 )
+from hmpo.manifests.metadata import ManifestInfo
 from hmpo.pipeline.context import context_for
 from hmpo.pipeline.executors import make_executor
 from hmpo.pipeline.product import carry_over, folds_for_run
@@ -211,13 +211,13 @@ def _restore_info(out: Path) -> bool:
     """Put the set-aside info.json back if every file it lists is unchanged; True if so."""
     previous = out / PREVIOUS_INFO_FILE
     try:
-        info = json.loads(previous.read_text())
+        info = ManifestInfo.from_file(previous)
         unchanged = all(
-            file_sha256(out / record["path"]) == record["sha256"]
-            for entry in info["sequences"]
-            for record in entry["files"].values()
+            file_sha256(out / record.path) == record.sha256
+            for entry in info.sequences
+            for record in entry.files.values()
         )
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError):  # ManifestError included
         return False
     if unchanged:
         os.replace(previous, out / INFO_FILE)

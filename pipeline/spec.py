@@ -2,29 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
+from hmpo.occlusion_params import OcclusionParams
 from hmpo.pipeline.motion import MotionParams
-
-
-@dataclass(frozen=True)
-class OcclusionParams:
-    """How per-joint occlusion and the targets are computed (stage 3)."""
-
-    # Renderer's occlusion window (pixels) and depth margin (m).
-    radius: int = 2
-    margin: float = 0.05
-    # Draw the robot into a camera at most this wide (None: the dataset's full colour size).
-    max_width: int | None = None
-    # The renderer's mesh detail ("low", "fine" or "full").
-    detail: str = "fine"
-    # Hidden joints that make a whole-body action ``occluded``; None: ceil(20 J / 23).
-    whole_body_threshold: int | None = None
-    # Matching window for future frames (s); None: half the median frame interval.
-    future_tolerance_s: float | None = None
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

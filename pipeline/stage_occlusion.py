@@ -2,7 +2,7 @@
 
 Two rows per frame: the original (no robot) and the augmented one. Each gets its joint
 states, hidden count, action kind, original and final label, confidence and the future
-visibility at 0.5 ... 3.0 s (rules in :mod:`hmpo.pipeline.labels`).
+visibility at 0.5 ... 3.0 s (rules in :mod:`hmpo.labels`).
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ from collections import Counter
 import numpy as np
 import pyarrow as pa
 
-from hmpo.manifests.schema import FUTURE_OFFSETS_S, N_ROBOT_JOINTS, OCCLUDED, stage_schema
-from hmpo.pipeline import labels as rules
+from hmpo import labels as rules
+from hmpo.labels import OCCLUDED
+from hmpo.manifests.schema import FUTURE_OFFSETS_S, N_ROBOT_JOINTS, stage_schema
 from hmpo.pipeline.arrow import nested, strings, to_numpy
 from hmpo.pipeline.context import Context
 from hmpo.pipeline.stages import Prepared, Stage, UnitFailure, UnitOutput, read_upstream
@@ -35,9 +36,9 @@ class OcclusionStage(Stage):
     inputs = ("index", "robot")
     modules = (
         "hmpo.pipeline.stage_occlusion",
-        "hmpo.pipeline.labels",
-        "hmpo.pipeline.occlusion",
-        "hmpo.pipeline.actions",
+        "hmpo.labels",
+        "hmpo.occlusion_params",
+        "hmpo.action_kinds",
         "hmpo.pipeline.arrow",
         "hmpo.renderers",
         "hmpo.robot",

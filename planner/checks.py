@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .arm_model import ArmModel
 from .geometry import WORK_SIZE, Boxes, box_box_overlap, segment_box_distance
 from .human import HumanMotion
-from .kinematics import ArmModel
 from .trajectory import Trajectory
 
 

@@ -64,6 +64,13 @@ class PlannerConfig:
     def commit(self) -> float:
         return self.replan_period if self.commit_time is None else self.commit_time
 
+    @property
+    def capsule_radii(self) -> tuple[float, float]:
+        """(r0, r1) of the human capsules: the fixed radius twice without confidence radii."""
+        if self.use_confidence_radius:
+            return self.r0, self.r1
+        return self.fixed_radius, self.fixed_radius
+
     @classmethod
     def baseline(cls, **overrides) -> PlannerConfig:
         """The paper's baseline: no occlusion term, fixed capsule radius."""

@@ -2,7 +2,7 @@
 
 Collision terms work on sampled arm-box poses and return their value plus a per-sample,
 per-box pose gradient (``wrench`` (S, B, 6): translation part, rotation part), which
-:meth:`hmpo.planner.kinematics.ArmModel.joint_grad` maps to joints. Time integrals
+:meth:`hmpo.planner.arm_model.ArmModel.joint_grad` maps to joints. Time integrals
 ``(1/T) int ... dt`` are trapezoid sums with the sample weights ``sample_w`` (summing to 1).
 Values are unweighted; :class:`hmpo.planner.optimizer.Objective` applies the config's weights.
 """
@@ -14,6 +14,7 @@ from numba import njit
 
 from .geometry import (
     WORK_SIZE,
+    bounding_radii,
     box_box_overlap,
     point_box_distance,
     point_segment_distance,
@@ -29,12 +30,8 @@ def _static_kernel(centers, rots, half, oc, oR, oh, allowed, sample_w, wrench):
     n_obs = oc.shape[0]
     g_t = np.empty(3)
     g_r = np.empty(3)
-    rb = np.empty(B)
-    ro = np.empty(n_obs)
-    for b in range(B):
-        rb[b] = np.sqrt(half[b, 0] ** 2 + half[b, 1] ** 2 + half[b, 2] ** 2)
-    for o in range(n_obs):
-        ro[o] = np.sqrt(oh[o, 0] ** 2 + oh[o, 1] ** 2 + oh[o, 2] ** 2)
+    rb = bounding_radii(half)
+    ro = bounding_radii(oh)
     total = 0.0
     for s in range(S):
         for b in range(B):
@@ -71,8 +68,9 @@ def _human_kernel(centers, rots, half, seg, radius, sample_w, wrench):
     n = np.empty(3)
     work = np.empty(WORK_SIZE)
     total = 0.0
+    radii = bounding_radii(half)
     for b in range(B):
-        rb = np.sqrt(half[b, 0] ** 2 + half[b, 1] ** 2 + half[b, 2] ** 2)
+        rb = radii[b]
         for s in range(S):
             c = centers[s, b]
             for k in range(K):

@@ -24,6 +24,15 @@ from numba import njit
 _EPS = 1e-12
 
 
+@njit(cache=True)
+def bounding_radii(half):
+    """(N,) radius of each box's bounding sphere: the length of its half-extents ``half`` (N, 3)."""
+    radii = np.empty(half.shape[0])
+    for i in range(half.shape[0]):
+        radii[i] = np.sqrt(half[i, 0] ** 2 + half[i, 1] ** 2 + half[i, 2] ** 2)
+    return radii
+
+
 @njit(cache=True, fastmath=False)
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]

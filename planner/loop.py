@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .arm_model import ArmModel
 from .config import PlannerConfig
 from .human import HumanPrediction
-from .kinematics import ArmModel
 from .optimizer import Planner, PlanResult, Replanner
 from .scenes import Scene
 from .trajectory import Trajectory

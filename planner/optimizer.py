@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import Bounds, minimize
 
+from .arm_model import ArmModel
 from .config import PlannerConfig
 from .costs import human_collision_cost, limit_cost, smoothness_cost, static_collision_cost
 from .geometry import Boxes, box_box
 from .human import HumanPrediction
-from .kinematics import ArmModel
-from .occlusion import joint_weights, occlusion_cost
+from .occlusion_cost import joint_weights, occlusion_cost
 from .solver import minimize_lbfgs
 from .trajectory import SplineBasis, Trajectory, spline_basis, straight_line
 
@@ -87,9 +87,7 @@ class Objective:
         self.occ_joints = np.zeros((len(idx), 0, 3))
         self.occ_weights = np.zeros((len(idx), 0))
         if prediction is not None:
-            r0, r1 = cfg.r0, cfg.r1
-            if not cfg.use_confidence_radius:
-                r0 = r1 = cfg.fixed_radius
+            r0, r1 = cfg.capsule_radii
             seg, rad = prediction.capsules_at(self.times, r0, r1, cfg.use_confidence_radius)
             # Swept-volume padding: within half a sample spacing of t_s every capsule endpoint
             # stays within its displacement bound, hence so does every point of the bone.

@@ -13,7 +13,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .kinematics import ArmModel  # noqa: E402
+from hmpo.atomic import atomic_save_figure  # noqa: E402
+
+from .arm_model import ArmModel  # noqa: E402
 from .scenes import Scene  # noqa: E402
 from .simulate import Episode, gripper_position  # noqa: E402
 
@@ -127,9 +129,7 @@ def occlusion_view(
 
 
 def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    path = atomic_save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

@@ -14,7 +14,6 @@ where that camera stood (``SceneParams.camera_torso`` / ``camera_tilt``) and map
 with ``robot.camera_pose(reference)``. ``placement="near_path"`` then moves the whole sequence
 (one rigid xy shift and yaw) so that the person passes close to the straight-line gripper
 path, which makes every scene a real avoidance problem; ``"recorded"`` keeps it as filmed.
-:func:`synthetic_walker` gives a simple walking Kinect v2 skeleton for tests and benches.
 """
 
 from __future__ import annotations
@@ -25,9 +24,9 @@ import numpy as np
 
 from hmpo.skeletons import KINECT_V2
 
+from .arm_model import ArmModel
 from .geometry import Boxes, box_box
 from .human import HumanMotion
-from .kinematics import ArmModel
 
 
 @dataclass
@@ -52,69 +51,10 @@ class Scene:
         return model.full(q_plan, self.reference)[0]
 
 
-def _yaw(a: float) -> np.ndarray:
+def yaw_rotation(a: float) -> np.ndarray:
+    """(3, 3) rotation by ``a`` radians about z (base_link up)."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def synthetic_walker(
-    seconds: float = 8.0,
-    fps: float = 30.0,
-    start: tuple[float, float] = (1.2, -1.2),
-    end: tuple[float, float] = (1.2, 1.2),
-    speed_scale: float = 1.0,
-    reach: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """A Kinect v2 skeleton (T, 25, 3) in base_link walking from ``start`` to ``end`` (xy, m).
-
-    Legs and arms swing at a walking cadence; ``reach`` (0..1) lifts the right hand forward.
-    Returns (joints, timestamps). Not a motion model: a moving obstacle with human proportions.
-    """
-    n = int(round(seconds * fps)) + 1
-    t = np.arange(n) / fps
-    s = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / seconds, 0, 1) * speed_scale)
-    s = np.clip(s, 0.0, 1.0)
-    p0, p1 = np.asarray(start, float), np.asarray(end, float)
-    hip_xy = p0[None] + s[:, None] * (p1 - p0)[None]
-    heading = np.arctan2(*(p1 - p0)[::-1])
-    fwd = np.array([np.cos(heading), np.sin(heading), 0.0])
-    left = np.array([-np.sin(heading), np.cos(heading), 0.0])
-    phase = 2 * np.pi * 1.8 * t
-    J = np.zeros((n, 25, 3))
-    hip = np.concatenate([hip_xy, np.full((n, 1), 0.95)], axis=1)
-    up = np.array([0.0, 0.0, 1.0])
-
-    def put(i, p):
-        J[:, i] = p
-
-    put(0, hip)
-    put(1, hip + 0.25 * up)
-    put(20, hip + 0.48 * up)
-    put(2, hip + 0.55 * up)
-    put(3, hip + 0.70 * up)
-    swing = np.sin(phase)[:, None]
-    for side, (sh, el, wr, ha, tip, th, hp, kn, an, ft) in (
-        (1.0, (4, 5, 6, 7, 21, 22, 12, 13, 14, 15)),
-        (-1.0, (8, 9, 10, 11, 23, 24, 16, 17, 18, 19)),
-    ):
-        shoulder = hip + 0.46 * up + side * 0.19 * left
-        arm_swing = -side * swing * 0.25
-        lift = reach if side < 0 else 0.0
-        elbow = shoulder - 0.28 * up * (1 - lift) + (arm_swing * 0.3 + 0.28 * lift) * fwd
-        wrist = elbow - 0.25 * up * (1 - lift) + (arm_swing * 0.4 + 0.25 * lift) * fwd
-        hand = wrist + 0.08 * (fwd * lift - up * (1 - lift))
-        hipj = hip + side * 0.09 * left
-        leg = side * swing * 0.3
-        knee = hipj - 0.45 * up + leg * 0.45 * fwd
-        ankle = knee - 0.43 * up + leg * 0.35 * fwd
-        foot = ankle + 0.12 * fwd - 0.05 * up
-        for i, p in ((sh, shoulder), (el, elbow), (wr, wrist), (ha, hand), (hp, hipj)):
-            put(i, p)
-        for i, p in ((kn, knee), (an, ankle), (ft, foot)):
-            put(i, p)
-        put(tip, hand + 0.05 * (fwd * lift - up * (1 - lift)))
-        put(th, hand + 0.03 * side * left)
-    return J, t
 
 
 @dataclass(frozen=True)
@@ -147,7 +87,7 @@ class SceneParams:
 
 
 def _box(center, yaw, half) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return np.asarray(center, float), _yaw(yaw), np.asarray(half, float)
+    return np.asarray(center, float), yaw_rotation(yaw), np.asarray(half, float)
 
 
 def _collision_free(
@@ -193,7 +133,15 @@ def _above_table(rng, c, R, h, height) -> np.ndarray:
 READY_ARM = np.array([0.0, 0.1, 0.0, 1.4, 0.0, 1.0, 0.0])
 
 
-def _ik_clear(rng, model: ArmModel, ref, target, obstacles: Boxes, clearance: float, tries=6):
+def collision_free_ik(
+    rng: np.random.Generator,
+    model: ArmModel,
+    ref: np.ndarray,
+    target: np.ndarray,
+    obstacles: Boxes,
+    clearance: float,
+    tries: int = 6,
+) -> np.ndarray | None:
     """A collision-free, in-limit IK solution for the gripper at ``target``, or None."""
     from hmpo.robot.ik import solve_arm_ik
 
@@ -303,11 +251,11 @@ def make_scene(
             goal_xyz = np.array([c[0] + face[0], c[1] + face[1], rng.uniform(0.8, 1.3)])
         if np.linalg.norm(start_xyz[:2]) > 1.2 or np.linalg.norm(goal_xyz[:2]) > 1.2:
             continue
-        q_start = _ik_clear(rng, model, ref, start_xyz, obstacles, p.clearance)
+        q_start = collision_free_ik(rng, model, ref, start_xyz, obstacles, p.clearance)
         if q_start is None:
             continue
         ref = model.full(q_start, ref)[0]
-        q_goal = _ik_clear(rng, model, ref, goal_xyz, obstacles, p.clearance)
+        q_goal = collision_free_ik(rng, model, ref, goal_xyz, obstacles, p.clearance)
         if q_goal is None:
             continue
         dq = np.abs(q_goal - q_start) / model.velocity_limits
@@ -386,53 +334,7 @@ def _place_near_path(rng, model, ref, q_start, q_goal, duration, joints, ts, p: 
         yaw = tangent - np.arctan2(walk[1], walk[0]) + rng.normal(0, 0.3)
     else:
         yaw = rng.uniform(-np.pi, np.pi)
-    R = _yaw(yaw)
+    R = yaw_rotation(yaw)
     out = (joints - np.array([pelvis[0], pelvis[1], 0.0])) @ R.T
     out[..., :2] += target
     return out
-
-
-def occlusion_scene(
-    model: ArmModel,
-    start_xyz: tuple[float, float, float] = (0.6, 0.3, 1.0),
-    goal_xyz: tuple[float, float, float] = (0.35, -0.55, 0.8),
-    person_xy: tuple[float, float] = (1.7, 0.05),
-    duration: float = 4.0,
-) -> Scene:
-    """A fixed scene where the arm starts between the head camera and a standing person.
-
-    The gripper starts in the camera's line of sight to the person and ends to the side: the
-    baseline follows the shortest motion, the occlusion-aware planner should clear the view
-    sooner. One table in front, a shelf to the left; the person idles with a small sway.
-    """
-    robot = model.robot
-    rng = np.random.default_rng(12345)
-    ref = np.array(robot.default_pose, dtype=np.float64)
-    names = list(robot.joint_names)
-    ref[names.index("torso_lift_joint")] = 0.2
-    ref[names.index("head_tilt_joint")] = 0.2
-    obstacles = Boxes(
-        np.array([[0.85, 0.0, 0.36], [0.2, 0.95, 0.85]]),
-        np.array([np.eye(3), np.eye(3)]),
-        np.array([[0.25, 0.5, 0.36], [0.4, 0.17, 0.85]]),
-    )
-    q_start = _ik_clear(rng, model, ref, np.asarray(start_xyz), obstacles, 0.05, tries=12)
-    if q_start is None:
-        raise RuntimeError("occlusion scene: start not reachable")
-    ref = model.full(q_start, ref)[0]
-    q_goal = _ik_clear(rng, model, ref, np.asarray(goal_xyz), obstacles, 0.05, tries=12)
-    if q_goal is None:
-        raise RuntimeError("occlusion scene: goal not reachable")
-    px, py = person_xy
-    joints, ts = synthetic_walker(
-        seconds=duration + 4.0, start=(px, py - 0.05), end=(px, py + 0.05)
-    )
-    joints = joints[..., :] @ _yaw(np.pi / 2).T  # face the robot (walker heads along +y)
-    joints[..., :2] += np.array([px, py]) - joints[0, 0, :2]
-    human = HumanMotion(ts, joints, tuple((int(a), int(b)) for a, b in KINECT_V2.bones))
-    return Scene(
-        seed=-1, index=0, reference=ref, q_start=q_start, q_goal=q_goal,
-        start_xyz=np.asarray(start_xyz, float), goal_xyz=np.asarray(goal_xyz, float),
-        duration=duration, obstacles=obstacles, obstacle_names=("table", "bookshelf"),
-        human=human, camera_pose=robot.camera_pose(ref[None])[0],
-    )  # fmt: skip

@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .arm_model import ArmModel
 from .checks import CheckResult, check_trajectory
 from .config import PlannerConfig
 from .human import HumanPrediction
-from .kinematics import ArmModel
 from .loop import run_loop
-from .occlusion import hidden_joints
+from .occlusion_cost import hidden_joints
 from .optimizer import PlanResult
 from .scenes import Scene
 from .trajectory import Trajectory

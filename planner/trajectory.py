@@ -100,15 +100,19 @@ class Trajectory:
         q, qd = self.at(t)
         return t, q, qd
 
-    def segment_speed_bounds(self) -> np.ndarray:
-        """Exact max |q'_m(t)| on each segment (n, M): velocity is quadratic in tau there."""
+    def _segment_cubics(self) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        """Per segment (n, M): its duration h, the Hermite terms (p0, h v0, p1, h v1) and the
+        coefficients (a, b, c) of its velocity, h q'(tau) = a tau^2 + b tau + c, tau in [0, 1]."""
         h = np.diff(self.times)[:, None]
         p0, p1 = self.positions[:-1], self.positions[1:]
         v0, v1 = self.velocities[:-1] * h, self.velocities[1:] * h
-        # h q'(tau) = a tau^2 + b tau + c
         a = 6 * p0 + 3 * v0 - 6 * p1 + 3 * v1
         b = -6 * p0 - 4 * v0 + 6 * p1 - 2 * v1
-        c = v0
+        return h, (p0, v0, p1, v1), (a, b, v0)
+
+    def segment_speed_bounds(self) -> np.ndarray:
+        """Exact max |q'_m(t)| on each segment (n, M): velocity is quadratic in tau there."""
+        h, _, (a, b, c) = self._segment_cubics()
         best = np.maximum(np.abs(c), np.abs(a + b + c))
         with np.errstate(divide="ignore", invalid="ignore"):
             tv = np.where(np.abs(a) > 1e-12, -b / (2 * a), -1.0)
@@ -120,12 +124,7 @@ class Trajectory:
     def segment_position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact min and max of q_m(t) on each segment, (n, M) each: the cubic's extrema are at
         the segment ends or where its (quadratic) velocity vanishes."""
-        h = np.diff(self.times)[:, None]
-        p0, p1 = self.positions[:-1], self.positions[1:]
-        v0, v1 = self.velocities[:-1] * h, self.velocities[1:] * h
-        a = 6 * p0 + 3 * v0 - 6 * p1 + 3 * v1
-        b = -6 * p0 - 4 * v0 + 6 * p1 - 2 * v1
-        c = v0
+        _, (p0, v0, p1, v1), (a, b, c) = self._segment_cubics()
         lo, hi = np.minimum(p0, p1), np.maximum(p0, p1)
         disc = b * b - 4 * a * c
         with np.errstate(divide="ignore", invalid="ignore"):

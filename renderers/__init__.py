@@ -29,11 +29,11 @@ from hmpo.renderers.compositing import (
 )
 from hmpo.renderers.layer import MeshRasterizer, RobotLayer
 from hmpo.renderers.mesh import MeshPart, PackedMesh
-from hmpo.renderers.occlusion import JointState, joint_occlusion
 from hmpo.renderers.reference import TinyRendererReference
 from hmpo.renderers.renderer import RobotRenderer
 from hmpo.renderers.roi import Roi
 from hmpo.renderers.sampling import sample_arm_in_view
+from hmpo.renderers.skeleton_occlusion import JointState, joint_occlusion
 
 __all__ = [
     "DEFAULT_BACKGROUND_DEPTH",

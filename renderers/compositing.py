@@ -42,7 +42,7 @@ class FrameRender:
     robot. Depth stream (the depth layer's camera): ``depth`` (Hd, Wd) float32 metres, per-pixel
     minimum of scene and robot (0 stays 0 where no robot: missing); ``occlusion_depth`` the
     robot alone with ``background_depth`` elsewhere. ``joint_states`` (J,) int8 of
-    :class:`hmpo.renderers.occlusion.JointState` when a skeleton was given.
+    :class:`hmpo.renderers.skeleton_occlusion.JointState` when a skeleton was given.
     """
 
     colour: np.ndarray
@@ -56,6 +56,16 @@ class FrameRender:
     depth_layer: RobotLayer
     background_depth: float = DEFAULT_BACKGROUND_DEPTH
     joint_states: np.ndarray | None = None
+
+
+def at_camera_size(
+    image: np.ndarray, camera: PinholeCamera, interpolation: int = cv2.INTER_NEAREST
+) -> np.ndarray:
+    """``image`` resampled to ``camera``'s size when its file has another (test fixtures store
+    small images for full-size cameras); the same array when it already fits."""
+    if image.shape[:2] == (camera.height, camera.width):
+        return image
+    return cv2.resize(image, (camera.width, camera.height), interpolation=interpolation)
 
 
 def depth_to_u16(

@@ -20,12 +20,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hmpo.camera import PinholeCamera
+from hmpo.atomic import atomic_write_image
+from hmpo.camera import PinholeCamera, point_along_ray
 
 from .compositing import FrameRender
-from .occlusion import JointState, joint_occlusion
 from .renderer import RobotRenderer
 from .sampling import sample_arm_in_view
+from .skeleton_occlusion import JointState, joint_occlusion
 
 COLUMNS = (
     "frame",
@@ -100,7 +101,7 @@ def occluding_configuration(
             for k in range(attempts):
                 distance = rng.uniform(0.55, min(1.1, 0.7 * centre[2]))
                 jitter = rng.normal(0.0, 0.03, 3)
-                target = centre / np.linalg.norm(centre) * distance + jitter
+                target = point_along_ray(np.zeros(3), centre, distance) + jitter
                 result = solve_arm_ik(
                     robot, q0, (base_from_camera @ np.append(target, 1.0))[:3], seed=k
                 )
@@ -200,7 +201,8 @@ def sheet_row(
     return np.hstack([np.ascontiguousarray(c) for c in cells])
 
 
-def _header(width_each: int) -> np.ndarray:
+def sheet_header(width_each: int) -> np.ndarray:
+    """The row of column titles (:data:`COLUMNS`) over rows of ``width_each``-wide cells (BGR)."""
     header = np.full((HEADER_PX, width_each * len(COLUMNS), 3), 32, np.uint8)
     for k, title in enumerate(COLUMNS):
         cv2.putText(
@@ -238,7 +240,7 @@ def build_sheet(
         label = f"{name} #{int(seq.frame_numbers[index])}"
         rows.append(sheet_row(render, frame, skeleton, colour_camera, bones, tile_width, label))
         notes.append(f"{label}: {how}, {hidden}/{len(skeleton)} joints occluded")
-    return np.vstack([_header(tile_width)] + rows), notes
+    return np.vstack([sheet_header(tile_width)] + rows), notes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -252,9 +254,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sheet, notes = build_sheet(reader, args.frames, args.seed, args.tile_width, args.detail)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), sheet):
-        print(f"hmpo preview: could not write {out}", file=sys.stderr)
+    try:
+        atomic_write_image(out, sheet)
+    except (OSError, ValueError) as error:
+        print(f"hmpo preview: could not write {out}: {error}", file=sys.stderr)
         return 1
     for line in notes:
         print(line)

@@ -1,12 +1,9 @@
 """pybullet's TinyRenderer as the project's reference renderer (full Fetch meshes).
 
-:func:`opengl_projection` and :func:`opengl_view` turn a :class:`PinholeCamera` and a camera
-pose into the matrices ``getCameraImage`` takes, so that a 3D point lands on the same pixel
-as ``camera.project`` gives. Measured on pybullet 3.2.7: TinyRenderer covers column ``c``
-when the screen-space x ``(ndc_x + 1) W / 2`` equals ``c`` (a pixel-centre sample already),
-and row ``r`` when the y-up screen coordinate is ``H - 1 - r`` -- i.e. a sample at
-``v = r + 1`` of an unshifted matrix. The projection therefore shifts the principal point by
-(0, +1) pixel relative to the usual (cx, cy). ``tests/test_render_reference.py`` checks it.
+:func:`hmpo.camera.opengl_projection` and :func:`hmpo.camera.opengl_view` turn a
+:class:`PinholeCamera` and a camera pose into the matrices ``getCameraImage`` takes, so that
+a 3D point lands on the same pixel as ``camera.project`` gives (the demo's renderer uses the
+same ones); ``tests/test_render_reference.py`` checks it.
 
 The renderer is slow (about 44 ms at 640x480) and is for tests, the benchmark and debugging.
 """
@@ -17,49 +14,29 @@ import os
 
 import numpy as np
 
-from hmpo.camera import PinholeCamera
+from hmpo.camera import (
+    OPTICAL_TO_GL,
+    PinholeCamera,
+    linearize_depth,
+    opengl_projection,
+    opengl_view,
+    pybullet_matrix,
+)
 
 from .layer import DEFAULT_NEAR, RobotLayer
 
+# The OpenGL helpers live in hmpo.camera (the demo's renderer shares them); re-exported.
+__all__ = [
+    "DEFAULT_FAR",
+    "OPTICAL_TO_GL",
+    "TinyRendererReference",
+    "linearize_depth",
+    "opengl_projection",
+    "opengl_view",
+    "tiny_render",
+]
+
 DEFAULT_FAR = 20.0
-# Optical frame (x right, y down, z forward) -> OpenGL eye frame (x right, y up, z backward).
-OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
-# TinyRenderer's sample position relative to a pixel-centre convention (see module docstring).
-_SAMPLE_SHIFT = (0.0, 1.0)
-
-
-def opengl_projection(
-    camera: PinholeCamera, near: float = DEFAULT_NEAR, far: float = DEFAULT_FAR
-) -> np.ndarray:
-    """4x4 OpenGL projection (row-major numpy) for TinyRenderer from pinhole intrinsics.
-
-    Distortion cannot be expressed by a projection matrix; ``camera.k1``/``k2`` must be 0.
-    """
-    if camera.k1 or camera.k2:
-        raise ValueError("TinyRenderer cannot model lens distortion; use k1 = k2 = 0")
-    w, h = camera.width, camera.height
-    du, dv = _SAMPLE_SHIFT
-    p = np.zeros((4, 4))
-    p[0, 0] = 2.0 * camera.fx / w
-    p[0, 2] = 1.0 - 2.0 * (camera.cx + du) / w
-    p[1, 1] = 2.0 * camera.fy / h
-    p[1, 2] = 2.0 * (camera.cy + dv) / h - 1.0
-    p[2, 2] = -(far + near) / (far - near)
-    p[2, 3] = -2.0 * far * near / (far - near)
-    p[3, 2] = -1.0
-    return p
-
-
-def opengl_view(camera_from_world: np.ndarray) -> np.ndarray:
-    """4x4 OpenGL view matrix (row-major numpy) from the optical-frame camera_from_world."""
-    return OPTICAL_TO_GL @ np.asarray(camera_from_world, dtype=np.float64)
-
-
-def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """TinyRenderer's [0, 1] depth buffer to z in metres (+inf where nothing was drawn)."""
-    buffer = np.asarray(buffer, dtype=np.float64)
-    z = far * near / (far - (far - near) * buffer)
-    return np.where(buffer >= 1.0, np.inf, z).astype(np.float32)
 
 
 def tiny_render(
@@ -78,8 +55,8 @@ def tiny_render(
     _, _, rgba, buffer, seg = pb.getCameraImage(
         camera.width,
         camera.height,
-        viewMatrix=opengl_view(camera_from_world).T.flatten().tolist(),
-        projectionMatrix=opengl_projection(camera, near, far).T.flatten().tolist(),
+        viewMatrix=pybullet_matrix(opengl_view(camera_from_world)),
+        projectionMatrix=pybullet_matrix(opengl_projection(camera, near, far)),
         renderer=pb.ER_TINY_RENDERER,
         flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
         physicsClientId=client,

@@ -11,13 +11,13 @@ from hmpo.camera import PinholeCamera
 from hmpo.robot.transforms import invert_transform
 
 from . import compositing as _compositing
-from . import occlusion as _occlusion
+from . import skeleton_occlusion as _occlusion
 from .compositing import DEFAULT_BACKGROUND_DEPTH, FrameRender
 from .layer import DEFAULT_NEAR, MeshRasterizer, RobotLayer
 from .mesh import PackedMesh
-from .occlusion import DEFAULT_MARGIN, DEFAULT_RADIUS, joint_occlusion
 from .robot_adapter import DETAILS, default_robot, robot_parts
 from .roi import Roi
+from .skeleton_occlusion import DEFAULT_MARGIN, DEFAULT_RADIUS, joint_occlusion
 
 if TYPE_CHECKING:
     from hmpo.robot import FetchRobot

@@ -24,6 +24,8 @@ import json
 
 import numpy as np
 
+from hmpo.atomic import atomic_write_bytes
+
 from .mesh import MeshPart, is_closed_outward
 
 DETAILS = ("low", "fine", "full")
@@ -103,7 +105,7 @@ def robot_parts(robot, detail: str = "fine", cull_back_faces: bool = True) -> li
     """
     source = _source(robot, detail)
     try:
-        from hmpo.robot.cache import atomic_write_bytes, cache_root
+        from hmpo.robot.cache import cache_root
     except ImportError:  # a duck-typed robot without the hmpo cache: build every time
         return _build(source, detail, cull_back_faces)
     key = _key(source, detail, cull_back_faces)

@@ -18,10 +18,10 @@ from hmpo.models.ablation import (
 from hmpo.models.batches import CachedBatches
 from hmpo.models.config import load_config
 from hmpo.models.data import collate
+from hmpo.models.factory import build_encoder, build_model
 from hmpo.models.features import META_KEYS, SampleStore
-from hmpo.models.synthetic import SyntheticOcclusionDataset
-from hmpo.models.train import build_encoder, build_model
 from hmpo.models.variants import IMAGE_CHANNELS
+from hmpo.testing.samples import SyntheticOcclusionDataset
 
 N = 12
 

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from dataset_fixtures import build_utkinect
 
 from hmpo.closedloop.configs import BY_NAME, get_configs
 from hmpo.closedloop.metrics import (
@@ -33,26 +32,28 @@ from hmpo.closedloop.perception import (
     Perception,
     baseline_predictor,
     network_predictor,
-    occlusion_probe,
 )
 from hmpo.closedloop.report import EKF_FAMILY, finite_or_none, stronger_ekf
 from hmpo.closedloop.report import claims as loop_claims
 from hmpo.closedloop.report import claims_text as loop_claims_text
 from hmpo.closedloop.run import Predictors, perception_for
 from hmpo.closedloop.tasks import make_tasks
+from hmpo.closedloop.trace import read_task_trace
 from hmpo.demo.build import build_demo_dataset
 from hmpo.loaders.dataset import OcclusionDataset
 from hmpo.models.baselines import SkeletonTree, zero_velocity
 from hmpo.models.config import load_config
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
+from hmpo.planner.arm_model import ArmModel
 from hmpo.planner.human import HumanPrediction
-from hmpo.planner.kinematics import ArmModel
 from hmpo.planner.loop import run_loop
 from hmpo.planner.trajectory import Trajectory
 from hmpo.renderers import JointState
+from hmpo.renderers.occlusion_probe import OcclusionProbe
 from hmpo.robot import load_fetch
 from hmpo.robot.ik import solve_arm_ik
+from hmpo.testing.datasets import build_utkinect
 
 REPO = Path(__file__).resolve().parents[1]
 V, H, X = JointState.VISIBLE, JointState.OCCLUDED, JointState.OUTSIDE
@@ -147,7 +148,7 @@ def world(tmp_path_factory):
         "model": model,
         "tasks": tasks,
         "predictors": predictors,
-        "probe": occlusion_probe(dataset),
+        "probe": OcclusionProbe.from_info(dataset.index.info),
     }
 
 
@@ -167,6 +168,41 @@ def test_tasks_are_seeded_held_out_and_recorded(world):
         np.testing.assert_allclose(task.scene.human.at(np.array([0.0]))[0], expected, atol=1e-6)
         assert task.scene.duration + 3.0 <= task.truth_times[-1] + 1e-6
         assert np.isfinite(task.straight_separation_m)
+
+
+@pytest.mark.parametrize("crop_anchor", ["sample", "frame"])
+def test_the_head_cameras_window_is_the_datasets_sample(world, crop_anchor):
+    # With the arm where the manifest has it at every history frame, the closed loop's
+    # network input for a frame is the Dataset's sample of that frame's augmented row.
+    cfg = world["config"]
+    ds = OcclusionDataset(
+        world["manifests"], split="all", history=cfg.data.history, horizons=cfg.data.horizons,
+        crop=cfg.data.crop, augmented=True, crop_anchor=crop_anchor,
+    )  # fmt: skip
+    ix, task = ds.index, world["tasks"][0]
+    # Every joint planned: the trajectory's joint vector is the robot's whole configuration.
+    robot = load_fetch()
+    camera = HeadCamera(ds, task, ArmModel(robot, np.arange(robot.n_dof)), world["probe"])
+    s = ix.sequences.index(task.sequence)
+    frames = np.arange(ix.sequence_start[s], ix.sequence_stop[s])
+    rows = ix.frame_rows[frames, 1]
+    hiding = rows[ix.occluded_joints(rows).any(axis=1)]
+    assert len(hiding), "the sequence has frames with the arm in front of the person"
+    picked = [rows[0], hiding[0], hiding[len(hiding) // 2]]  # a padded window, two hiding
+    for row in picked:
+        sample = ds[int(np.flatnonzero(ds.rows == row)[0])]
+        t = float(ix.timestamp[ix.row_frame[row]] - task.t0)
+        times = t + ds.delta_timestamps
+        q = ix.robot_q[ds.window(int(row))[0]].astype(np.float64)
+        executed = Trajectory(times, q, np.zeros_like(q))  # exactly q at each history time
+        window = camera.window(t, executed, ds.image_channels)
+        inputs = {"skeleton", "skeleton_visible", "history_pad", "crop_window"}
+        assert set(window) == inputs | set(ds.image_channels)
+        for key, value in window.items():
+            assert torch.equal(value[0], sample[key]), (row, key)
+        # The first frame's window is padded; the arm hides joints in the others.
+        assert bool(window["history_pad"][0, 0]) == (row == rows[0])
+        assert row == rows[0] or not window["skeleton_visible"][0, -1].all()
 
 
 def _occluding_start(world, task):
@@ -291,7 +327,7 @@ def test_oracle_loop_measures_zero_prediction_error(world):
 
 
 def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
-    from hmpo.closedloop.cli import main
+    from hmpo.closedloop.plan_eval_command import main
 
     out = world["base"] / "plan_eval"
     args = [
@@ -320,6 +356,16 @@ def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
         assert (out / fig).stat().st_size > 5_000
     # The same tasks in every configuration.
     assert len({e["task"] for e in results["episodes"]["hmpo"]}) == 2
+    # Each task's episodes are kept for `hmpo view --plan-eval`: the executed robot at every
+    # frame and what the planner received at every cycle.
+    for summary in results["tasks"]:
+        trace = read_task_trace(out, summary["task"])
+        assert set(trace.episodes) == set(results["configs"])
+        for name, episode in trace.episodes.items():
+            (metrics,) = [e for e in results["episodes"][name] if e["task"] == summary["task"]]
+            assert len(episode.cycle_times) == metrics["cycles"] == len(episode.prediction_joints)
+            assert episode.q.shape == (len(episode.frame_times), 10)
+            assert np.isclose(episode.hidden.mean(), metrics["occluded_share"])
     # The spread of the confidences the planner got: every joint of every cycle.
     n_joints = world["dataset"].n_joints
     for name, s in results["configs"].items():
@@ -365,7 +411,7 @@ def test_unknown_configuration_is_named():
 
 def test_plan_eval_on_a_utkinect_dataset(tmp_path):
     """Any augmented dataset: UTKinect-Action3D's layout, 20 Kinect v1 joints, 640x480."""
-    from hmpo.closedloop.cli import main
+    from hmpo.closedloop.plan_eval_command import main
 
     root = tmp_path / "utkinect"
     build_utkinect(root, names=("s01_e01", "s02_e01", "s03_e01"), n=400, images=True)
@@ -427,7 +473,7 @@ def test_tuned_ekf_of_a_fold_never_reads_that_fold(world):
 
 
 def test_plan_eval_runs_the_tuned_ekf_and_checks_the_stronger_member(world):
-    from hmpo.closedloop.cli import main
+    from hmpo.closedloop.plan_eval_command import main
 
     out = world["base"] / "plan_eval_ekf"
     names = ["hmpo", "baseline_planner_ekf", "baseline_planner_ekf_tuned"]

@@ -18,13 +18,13 @@ import torch
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from hmpo.demo.build import build_demo_dataset
+from hmpo.labels import OCCLUDED, OUTSIDE, future_frames
 from hmpo.loaders import get_reader
 from hmpo.loaders.dataset import BACKGROUND_DEPTH, CHANNELS, IGNORE_INDEX, OcclusionDataset
 from hmpo.loaders.dataset_prerender import prerender
 from hmpo.manifests import load_info, read_manifest, write_info, write_manifest
 from hmpo.manifests.layout import manifest_path
-from hmpo.manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE
-from hmpo.pipeline.labels import future_frames
+from hmpo.manifests.schema import FUTURE_OFFSETS_S
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
 from hmpo.renderers import Roi

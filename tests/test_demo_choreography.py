@@ -50,7 +50,7 @@ def test_labels_name_the_activities_and_cover_several(take):
 
 
 def test_every_label_has_a_kind_in_the_action_table():
-    from hmpo.pipeline.actions import ActionKinds
+    from hmpo.action_kinds import ActionKinds
 
     table = ActionKinds.load("demo")
     assert set(choreography.CLIPS) == set(table.hand) | set(table.whole_body)

@@ -4,7 +4,12 @@ import numpy as np
 import pybullet
 import pytest
 
-from hmpo.camera import KINECT_V2_DEPTH_TO_COLOUR, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+from hmpo.camera import (
+    KINECT_V2_DEPTH_TO_COLOUR,
+    WATCHNPATCH_COLOUR,
+    WATCHNPATCH_DEPTH,
+    linearize_depth,
+)
 from hmpo.demo import mocap, render, retarget, scene
 from hmpo.demo.choreography import place
 from hmpo.skeletons import KINECT_V2
@@ -26,18 +31,29 @@ def render_spheres(camera, world_from_optical, points_optical, radius=RADIUS):
                 pybullet.GEOM_SPHERE, radius=radius, physicsClientId=client
             )
             ids.append(pybullet.createMultiBody(0, -1, shape, w.tolist(), physicsClientId=client))
-        _, _, _, z, seg = pybullet.getCameraImage(
-            camera.width,
-            camera.height,
-            render.view_matrix(world_from_optical),
-            render.projection_matrix(camera),
-            renderer=pybullet.ER_TINY_RENDERER,
-            physicsClientId=client,
-        )
+        seg, depth = tiny_render(client, camera, world_from_optical)
     finally:
         pybullet.disconnect(client)
+    return ids, seg, depth
+
+
+def tiny_render(client, camera, world_from_optical):
+    """(segmentation, depth in metres) as pybullet's TinyRenderer sees them through ``camera``
+    at ``world_from_optical``, with the demo's view and projection matrices."""
+    _, _, _, z, seg = pybullet.getCameraImage(
+        camera.width,
+        camera.height,
+        render.view_matrix(world_from_optical),
+        render.projection_matrix(camera),
+        renderer=pybullet.ER_TINY_RENDERER,
+        physicsClientId=client,
+    )
     shape = (camera.height, camera.width)
-    return ids, np.reshape(seg, shape), render.linearise_depth(np.reshape(z, shape))
+    return np.reshape(seg, shape), _metres(np.reshape(z, shape))
+
+
+def _metres(zbuffer):
+    return linearize_depth(zbuffer, render.NEAR, render.FAR)
 
 
 def silhouette_centre(c, r):
@@ -103,21 +119,13 @@ def test_linearised_depth_of_a_wall_is_its_distance():
             pybullet.resetBasePositionAndOrientation(
                 wall[0], centre.tolist(), q, physicsClientId=client
             )
-            _, _, _, z, _ = pybullet.getCameraImage(
-                camera.width,
-                camera.height,
-                render.view_matrix(pose),
-                render.projection_matrix(camera),
-                renderer=pybullet.ER_TINY_RENDERER,
-                physicsClientId=client,
-            )
-            depth = render.linearise_depth(np.reshape(z, (camera.height, camera.width)))
+            _, depth = tiny_render(client, camera, pose)
             assert np.allclose(depth, distance, atol=0.005), (distance, depth.min(), depth.max())
             pybullet.removeBody(wall[0], physicsClientId=client)
     finally:
         pybullet.disconnect(client)
-    assert np.isclose(render.linearise_depth(0.0), render.NEAR)
-    assert np.isclose(render.linearise_depth(1.0), render.FAR)
+    near, nothing = _metres(np.array([0.0, 1.0]))
+    assert np.isclose(near, render.NEAR) and nothing == np.inf
 
 
 def _matrix_to_quat(R):

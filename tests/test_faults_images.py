@@ -11,13 +11,13 @@ import os
 
 import numpy as np
 import pytest
-from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch
 
 from hmpo.loaders import DatasetFormatError, get_reader
 from hmpo.loaders.inspect import inspect_dataset
 from hmpo.loaders.inspect import main as inspect_main
 from hmpo.manifests import read_manifest
-from hmpo.pipeline.cli import main as augment_main
+from hmpo.pipeline.augment_command import main as augment_main
+from hmpo.testing.datasets import build_mocap, build_utkinect, build_watchnpatch
 
 SEQ = "s01_e01"
 FRAMES = [100, 102, 104, 106, 108, 110, 112, 118]
@@ -43,6 +43,17 @@ def utk(built, tmp_path):
 def augment(root, out, *extra, dataset="utkinect"):
     return augment_main(["--dataset", dataset, "--root", str(root), "--out", str(out),
                          "--executor", "serial", "--no-progress", *extra])  # fmt: skip
+
+
+def break_one_image(root, dataset: str, sequence: str, fault: tuple):
+    """Break one image of ``sequence`` as ``fault`` (path, breaker, reason, words) says and
+    read the sequence again: it and its one quarantined frame, of that file and reason."""
+    rel, breaker, reason, words = fault
+    breaker(root / rel)
+    seq = get_reader(dataset, root).read_sequence(sequence)
+    [q] = seq.quarantine
+    assert (q.file, q.reason) == (rel, reason) and words in q.detail
+    return seq, q
 
 
 def cut(path, keep: float = 0.5) -> None:
@@ -123,13 +134,10 @@ UTK_FAULTS = {
 
 @pytest.mark.parametrize("fault", sorted(UTK_FAULTS))
 def test_a_broken_utkinect_image_quarantines_its_frame(utk, tmp_path, capsys, fault):
-    rel, breaker, reason, words = UTK_FAULTS[fault]
-    breaker(utk / rel)
-    seq = get_reader("utkinect", utk).read_sequence(SEQ)
+    rel, _, reason, _ = UTK_FAULTS[fault]
+    seq, q = break_one_image(utk, "utkinect", SEQ, UTK_FAULTS[fault])
     assert seq.frame_numbers.tolist() == [f for f in FRAMES if f != 104]
-    [q] = seq.quarantine
-    assert (q.file, q.frame, q.reason, q.line) == (rel, 104, reason, None)
-    assert words in q.detail
+    assert (q.frame, q.line) == (104, None)
     # Counted by reason in inspect and in the index stage's report, rc 0.
     assert inspect_dataset("utkinect", utk)["totals"]["quarantined"] == {reason: 1}
     assert augment(utk, tmp_path / "out", "--until", "index") == 0
@@ -212,12 +220,9 @@ WNP_FAULTS = {
 
 @pytest.mark.parametrize("fault", sorted(WNP_FAULTS))
 def test_a_broken_watchnpatch_image_quarantines_its_frame(wnp, fault):
-    rel, breaker, reason, words = WNP_FAULTS[fault]
-    breaker(wnp / rel)
-    seq = get_reader("watchnpatch", wnp).read_sequence(WNP)
-    assert seq.frame_numbers.tolist() == [1, 2, 4, 5, 6, 7, 8]
-    [q] = seq.quarantine
-    assert (q.file, q.frame, q.reason) == (rel, 3, reason) and words in q.detail
+    seq, q = break_one_image(wnp, "watchnpatch", WNP, WNP_FAULTS[fault])
+    assert seq.frame_numbers.tolist() == [1, 2, 4, 5, 6, 7, 8] and q.frame == 3
+    reason = WNP_FAULTS[fault][2]
     assert inspect_dataset("watchnpatch", wnp)["totals"]["quarantined"] == {reason: 1}
 
 
@@ -283,13 +288,9 @@ MOCAP_FAULTS = {
 
 @pytest.mark.parametrize("fault", sorted(MOCAP_FAULTS))
 def test_a_broken_mocap_image_quarantines_its_frame(mocap, fault):
-    rel, breaker, reason, words = MOCAP_FAULTS[fault]
-    breaker(mocap / rel)
-    seq = get_reader("occlusion_mocap", mocap).read_sequence(MOCAP)
-    assert seq.frame_numbers.tolist() == [1, 2, 4, 5, 6]
+    seq, q = break_one_image(mocap, "occlusion_mocap", MOCAP, MOCAP_FAULTS[fault])
+    assert seq.frame_numbers.tolist() == [1, 2, 4, 5, 6] and q.frame == 3
     assert seq.colour_paths[2] == f"{MOCAP}/rgb/4.png"  # no shift onto the next image
-    [q] = seq.quarantine
-    assert (q.file, q.frame, q.reason) == (rel, 3, reason) and words in q.detail
 
 
 def test_verify_images_finds_a_png_whose_data_does_not_decode(mocap):

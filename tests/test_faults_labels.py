@@ -7,16 +7,16 @@ an empty product, each on a two-sequence, eight-frame copy.
 import json
 
 import pytest
-from dataset_fixtures import build_utkinect, copy_built
 
 from hmpo.loaders.formats.utkinect_labels import parse_action_labels
 from hmpo.loaders.inspect import inspect_dataset
 from hmpo.manifests import ManifestError, load_info, read_manifest, write_info
 from hmpo.manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
-from hmpo.pipeline.cli import main
+from hmpo.pipeline.augment_command import main
 from hmpo.pipeline.fingerprint import product_digests
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
+from hmpo.testing.datasets import build_utkinect, copy_built
 
 NAMES = ["s01_e01", "s01_e02"]
 STAGES = ("index", "robot", "occlusion", "folds")
@@ -109,7 +109,7 @@ def test_strict_labels_makes_it_an_error_naming_file_line_and_parameter(copy, ca
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     with open(root / "actionLabel.txt", "a") as handle:
         handle.write(STRAY)
-    assert augment(root, out, "--reader-param", "strict_labels=true") == 2
+    assert augment(root, out, "--set", "reader.strict_labels=true") == 2
     err = capsys.readouterr().err
     assert "actionLabel.txt:5:" in err and "s09_e09" in err and "strict_labels=false" in err
     # Refused before the lock: not one byte of the folder (report.json included) changed.

@@ -14,12 +14,12 @@ import pytest
 
 from hmpo.manifests import load_info
 from hmpo.manifests.layout import PREVIOUS_INFO_FILE, sidecar_path
-from hmpo.pipeline.cli import main
+from hmpo.pipeline.augment_command import main
 from hmpo.pipeline.fingerprint import product_digests
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.sidecar import SELF_SHA_FIELD
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import build_dataset
+from hmpo.testing.walking import build_dataset
 
 STAGES = ("index", "robot", "occlusion", "folds")
 

@@ -25,8 +25,8 @@ from hmpo.pipeline.orphans import pool_workers, session_processes, wait_for_sess
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.sidecar import complete
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import build_dataset
 from hmpo.pipeline.worker import Task, commit, execute
+from hmpo.testing.walking import build_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 GONE_WITHIN_S = 5.0
@@ -90,14 +90,20 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-def signal_parent(job: subprocess.Popen, signum: int) -> tuple[int, float]:
-    """Signal the parent alone; (exit status, seconds until no process of the job is left)."""
+def signal_when_busy(
+    job: subprocess.Popen, out: Path, names: list[str], since_ns: int, signum: int
+) -> int:
+    """Once the job is :func:`busy`, signal the parent alone; every process of the job, both
+    workers included, is gone within GONE_WITHIN_S. Returns the parent's exit status."""
+    workers = busy(job, out, names, since_ns)
     tic = time.monotonic()
     os.kill(job.pid, signum)
     job.wait(timeout=30)
     left = wait_for_session_end(job.pid, timeout_s=GONE_WITHIN_S)
     assert left == [], f"processes of the job still running: {left}"
-    return job.returncode, time.monotonic() - tic
+    assert time.monotonic() - tic < GONE_WITHIN_S
+    assert not any(alive(pid) for pid in workers)
+    return job.returncode
 
 
 def folder_state(out: Path) -> dict[str, tuple[int, int]]:
@@ -125,10 +131,7 @@ def test_sigterm_to_the_parent_stops_the_workers_and_a_rerun_completes(dataset, 
     root, names, reference = dataset
     out = tmp_path / "out"
     job = start(root, out, tmp_path)
-    workers = busy(job, out, names, 0)
-    rc, seconds = signal_parent(job, signal.SIGTERM)
-    assert rc == 143 and seconds < GONE_WITHIN_S
-    assert not any(alive(pid) for pid in workers)
+    assert signal_when_busy(job, out, names, 0, signal.SIGTERM) == 143
     err = (tmp_path / "stderr").read_text()
     assert err.splitlines() == [MESSAGE.format("SIGTERM")], err
     # Not a product (no info.json), no temporary left, and nobody writes any more.
@@ -143,10 +146,7 @@ def test_sigint_during_a_forced_rerun_keeps_the_product(dataset, tmp_path):
     before = hashes(out)
     since = time.time_ns()
     job = start(root, out, tmp_path, "--force")
-    workers = busy(job, out, names, since)
-    rc, seconds = signal_parent(job, signal.SIGINT)
-    assert rc == 130 and seconds < GONE_WITHIN_S
-    assert not any(alive(pid) for pid in workers)
+    assert signal_when_busy(job, out, names, since, signal.SIGINT) == 130
     err = (tmp_path / "stderr").read_text()
     assert err.splitlines() == [MESSAGE.format("SIGINT")] and "Traceback" not in err
     # The forced units rewrote the same bytes, so the set-aside info.json was put back: the
@@ -161,10 +161,8 @@ def test_workers_exit_when_the_parent_is_killed(dataset, tmp_path):
     root, names, reference = dataset
     out = tmp_path / "out"
     job = start(root, out, tmp_path)
-    workers = busy(job, out, names, 0)
-    rc, seconds = signal_parent(job, signal.SIGKILL)  # no handler runs: the workers notice
-    assert rc == -signal.SIGKILL and seconds < GONE_WITHIN_S
-    assert not any(alive(pid) for pid in workers)
+    # No handler runs on SIGKILL: the workers notice the parent is gone.
+    assert signal_when_busy(job, out, names, 0, signal.SIGKILL) == -signal.SIGKILL
     assert_quiet_then_resumes(root, out, reference)
 
 

@@ -10,12 +10,12 @@ import shutil
 
 import numpy as np
 import pytest
-from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch, write_body_mat
 
 from hmpo.loaders import get_reader
 from hmpo.loaders.inspect import main as inspect_main
 from hmpo.manifests import load_info
-from hmpo.pipeline.cli import main as augment_main
+from hmpo.pipeline.augment_command import main as augment_main
+from hmpo.testing.datasets import build_mocap, build_utkinect, build_watchnpatch, write_body_mat
 
 NAMES = ["s01_e01", "s01_e02"]
 # The fixture's 16 frames: 3 unlabelled, 8 walk (106-124), 5 sitDown (126-138).
@@ -198,8 +198,9 @@ def test_the_wrong_dataset_for_a_folder_is_an_error(tmp_path, capsys, wrong):
 def test_a_bad_reader_parameter_is_a_one_line_error_naming_it(
     tmp_path, capsys, dataset, param, message
 ):
-    code = augment(tmp_path, tmp_path / "out", "--reader-param", param, dataset=dataset)
+    code = augment(tmp_path, tmp_path / "out", "--set", f"reader.{param}", dataset=dataset)
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err and f"reader parameter {message}" in err
-    assert inspect_main(["--dataset", dataset, "--root", str(tmp_path), "--param", param]) == 2
+    argv = ["--dataset", dataset, "--root", str(tmp_path), "--set", f"reader.{param}"]
+    assert inspect_main(argv) == 2
     assert f"ERROR: ValueError: reader parameter {message}" in capsys.readouterr().out

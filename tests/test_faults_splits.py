@@ -10,7 +10,6 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from dataset_fixtures import colour_images, copy_built, depth_images, utkinect_sequence
 
 from hmpo.loaders.base import get_reader
 from hmpo.loaders.data_root import DATA_ROOT_ENV
@@ -18,8 +17,9 @@ from hmpo.loaders.dataset import OcclusionDataset
 from hmpo.loaders.formats.utkinect import UTKinectWriter
 from hmpo.manifests import ManifestError, load_info, read_manifest, write_info
 from hmpo.manifests.layout import REPORT_FILE, manifest_path, sidecar_path
-from hmpo.pipeline.cli import main
+from hmpo.pipeline.augment_command import main
 from hmpo.pipeline.folds import assign_folds
+from hmpo.testing.datasets import colour_images, copy_built, depth_images, utkinect_sequence
 
 NAMES = ["s01_e01", "s01_e02", "s02_e01"]
 STAGES = ("index", "robot", "occlusion", "folds")

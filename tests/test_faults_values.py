@@ -9,7 +9,13 @@ import json
 
 import numpy as np
 import pytest
-from dataset_fixtures import (
+
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
+from hmpo.loaders.inspect import main as inspect_main
+from hmpo.manifests import read_manifest
+from hmpo.pipeline.augment_command import main as augment_main
+from hmpo.testing.datasets import (
     OFFICE,
     SMALL_WNP_COLOUR,
     SMALL_WNP_DEPTH,
@@ -17,12 +23,6 @@ from dataset_fixtures import (
     build_utkinect,
     wnp_sequence,
 )
-
-from hmpo.loaders import get_reader
-from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
-from hmpo.loaders.inspect import main as inspect_main
-from hmpo.manifests import read_manifest
-from hmpo.pipeline.cli import main as augment_main
 
 SEQ = "s01_e01"
 JOINTS = f"joints/joints_{SEQ}.txt"
@@ -95,7 +95,7 @@ def test_the_distance_limit_is_a_reader_parameter(utk, tmp_path, capsys):
     seq = reader.read_sequence(SEQ)
     assert seq.n_frames == 0 and seq.quarantine_reasons() == {"impossible_coordinates": len(FRAMES)}
     assert "(max_distance_m=2)" in seq.quarantine[0].detail
-    code = augment(utk, tmp_path / "out", "--reader-param", "max_distance_m=0")
+    code = augment(utk, tmp_path / "out", "--set", "reader.max_distance_m=0")
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err and "max_distance_m must be a number > 0, got 0" in err
 

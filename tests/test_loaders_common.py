@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 import scipy.io
-from dataset_fixtures import kinect_joints, write_body_mat
 
 from hmpo.camera import WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
 from hmpo.loaders.formats.common import (
@@ -23,6 +22,7 @@ from hmpo.loaders.formats.mat5 import read_body
 from hmpo.loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
 from hmpo.loaders.formats.watchnpatch_body import read_body_file, read_body_scipy
 from hmpo.loaders.sequence import DatasetFormatError
+from hmpo.testing.datasets import kinect_joints, write_body_mat
 
 
 def test_number_lines_accept_irregular_whitespace_crlf_blank_lines_and_nan():

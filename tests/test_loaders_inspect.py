@@ -4,9 +4,8 @@ import importlib.util
 import json
 from pathlib import Path
 
-from dataset_fixtures import build_utkinect, build_watchnpatch, joints_line, kinect_joints
-
 from hmpo.loaders.inspect import format_inspection, inspect_dataset, main
+from hmpo.testing.datasets import build_utkinect, build_watchnpatch, joints_line, kinect_joints
 
 
 def test_inspect_reports_each_sequence_and_totals(tmp_path):
@@ -47,7 +46,7 @@ def test_a_failing_sequence_is_reported_and_the_exit_code_is_non_zero(tmp_path, 
 
 def test_skeleton_only_watchnpatch_and_params(tmp_path, capsys):
     build_watchnpatch(tmp_path, images=False, n=6)
-    argv = ["--dataset", "watchnpatch", "--root", str(tmp_path), "--json", "--param", "fps=6"]
+    argv = ["--dataset", "watchnpatch", "--root", str(tmp_path), "--json", "--set", "reader.fps=6"]
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["params"] == {"fps": 6}

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from dataset_fixtures import build_mocap, colour_images, depth_images, mocap_sequence
 
 from hmpo.loaders import get_reader
 from hmpo.loaders.formats.common import encode_image
@@ -16,6 +15,7 @@ from hmpo.loaders.formats.occlusion_mocap import (
     default_transform,
 )
 from hmpo.loaders.sequence import NOT_TRACKED, DatasetFormatError
+from hmpo.testing.datasets import build_mocap, colour_images, depth_images, mocap_sequence
 
 NAMES = ["abdallah2BodyWalk1", "abdallah2BodyWalk2"]
 

@@ -2,7 +2,13 @@
 
 import numpy as np
 import pytest
-from dataset_fixtures import (
+
+from hmpo.camera import UTKINECT_COLOUR, UTKINECT_DEPTH, kinect_to_optical
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.common import CAMERAS_FILE
+from hmpo.loaders.formats.utkinect import UTKinectReader, UTKinectWriter
+from hmpo.loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError
+from hmpo.testing.datasets import (
     build_utkinect,
     colour_images,
     depth_images,
@@ -10,12 +16,6 @@ from dataset_fixtures import (
     kinect_joints,
     utkinect_sequence,
 )
-
-from hmpo.camera import UTKINECT_COLOUR, UTKINECT_DEPTH, kinect_to_optical
-from hmpo.loaders import get_reader
-from hmpo.loaders.formats.common import CAMERAS_FILE
-from hmpo.loaders.formats.utkinect import UTKinectReader, UTKinectWriter
-from hmpo.loaders.sequence import NOT_TRACKED, TRACKED, DatasetFormatError
 
 
 def test_write_read_identity_with_images(tmp_path):

@@ -5,7 +5,14 @@ import shutil
 
 import numpy as np
 import pytest
-from dataset_fixtures import (
+
+from hmpo.camera import kinect_to_optical
+from hmpo.loaders import get_reader
+from hmpo.loaders.formats.common import mat_bytes
+from hmpo.loaders.formats.mat5 import read_body
+from hmpo.loaders.formats.watchnpatch import DemoReader, WatchNPatchReader, WatchNPatchWriter
+from hmpo.loaders.sequence import INFERRED, NOT_TRACKED, DatasetFormatError
+from hmpo.testing.datasets import (
     KITCHEN,
     OFFICE,
     SMALL_WNP_COLOUR,
@@ -17,13 +24,6 @@ from dataset_fixtures import (
     wnp_sequence,
     write_body_mat,
 )
-
-from hmpo.camera import kinect_to_optical
-from hmpo.loaders import get_reader
-from hmpo.loaders.formats.common import mat_bytes
-from hmpo.loaders.formats.mat5 import read_body
-from hmpo.loaders.formats.watchnpatch import DemoReader, WatchNPatchReader, WatchNPatchWriter
-from hmpo.loaders.sequence import INFERRED, NOT_TRACKED, DatasetFormatError
 
 NAMES = ["kitchen/data_02-00-00", "office/data_01-01-01", "office/data_01-02-03"]
 

@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import re
 
 import duckdb
 import numpy as np
@@ -10,10 +11,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from hmpo.action_kinds import ActionKinds
 from hmpo.atomic import atomic_write_bytes, remove_stale_temporaries
+from hmpo.loaders import get_reader
 from hmpo.manifests import (
+    INFO_FILE,
     SCHEMA_VERSION,
     ManifestError,
+    ManifestInfo,
     column_types,
     load_info,
     read_manifest,
@@ -26,9 +31,12 @@ from hmpo.manifests import (
 from hmpo.manifests.info import write_info
 from hmpo.manifests.layout import sequence_name, unit_name
 from hmpo.manifests.schema import META_VERSION
+from hmpo.occlusion_params import OcclusionParams
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import build_dataset
+from hmpo.renderers.occlusion_probe import OcclusionProbe
+from hmpo.robot import load_fetch
+from hmpo.testing.walking import build_dataset
 
 
 @pytest.fixture(scope="module")
@@ -199,3 +207,64 @@ def test_unit_names_are_reversible_and_safe():
         unit = unit_name(name)
         assert "/" not in unit and not unit.startswith(".")
         assert sequence_name(unit) == name
+
+
+def test_manifest_info_types_the_product_and_round_trips(product, tmp_path):
+    info = ManifestInfo.load(product)
+    assert info.raw == load_info(product) and info.path == product / INFO_FILE
+    reader = get_reader(info.reader, info.root, **info.reader_params)
+    assert (info.dataset, info.reader, info.fps) == ("watchnpatch", "watchnpatch", reader.fps)
+    assert info.camera.colour == reader.colour_camera and info.camera.depth == reader.depth_camera
+    assert info.camera.depth_to_colour == tuple(reader.depth_to_colour)
+    assert info.joint_set.joints == tuple(reader.joint_set.joints)
+    assert info.joint_set.hand_joints == tuple(reader.joint_set.hand_joints)
+    assert info.joint_set.occluded_threshold == reader.joint_set.occluded_threshold
+    assert info.robot.joint_names == tuple(load_fetch().joint_names)
+    assert info.occlusion == OcclusionParams()  # the job ran with the defaults
+    assert info.action_kinds == ActionKinds.load("watchnpatch")
+    assert set(info.stages) == {"index", "robot", "occlusion", "folds"}
+    assert info.folds.assignment == {e.name: e.fold for e in info.sequences}
+    for entry in info.sequences:
+        for stage, record in entry.files.items():
+            assert record.path == f"{stage}/{unit_name(entry.name)}.parquet"
+            assert hashlib.sha256((product / record.path).read_bytes()).hexdigest() == record.sha256
+    # Rewriting what was read gives the file back byte for byte, and reads back equal.
+    write_info(tmp_path, info.raw)
+    assert (tmp_path / INFO_FILE).read_bytes() == (product / INFO_FILE).read_bytes()
+    assert ManifestInfo.load(tmp_path) == info
+
+
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (lambda i: i["camera"]["colour"].pop("fx"), "missing key 'camera.colour.fx'"),
+        (lambda i: i.update(fps="fast"), "key 'fps' is str, not float"),
+        (lambda i: i["stages"]["occlusion"]["params"]["occlusion"].update(radius=None),
+         "key 'stages.occlusion.params.occlusion.radius' is null, not int"),
+        (lambda i: i["sequences"][1]["files"]["folds"].update(sha256=3),
+         "key 'sequences[1].files.folds.sha256' is int, not str"),
+        (lambda i: i["joint_set"]["bones"].__setitem__(0, [1]),
+         "key 'joint_set.bones[0]' is not a pair of joint indices"),
+    ],
+)  # fmt: skip
+def test_a_malformed_info_names_the_file_and_the_key(product, tmp_path, edit, problem):
+    info = load_info(product)
+    edit(info)
+    write_info(tmp_path, info)
+    with pytest.raises(ManifestError, match=re.escape(problem)) as error:
+        ManifestInfo.load(tmp_path)
+    assert error.value.where == str(tmp_path / INFO_FILE)
+
+
+def test_the_probe_from_info_sees_what_the_labels_saw(product):
+    info = ManifestInfo.load(product)
+    probe = OcclusionProbe.from_info(info)
+    assert probe.camera == info.camera.colour
+    assert probe.renderer.camera_stream == info.robot.camera_stream
+    table = read_manifest(product, sequences=[info.sequences[0].name])
+    table = table.filter(table.column("augmented"))
+    n = info.joint_set.n_joints
+    skeleton = np.array(table.column("skeleton").to_pylist(), dtype=np.float64).reshape(-1, n, 3)
+    q = np.array(table.column("robot_q").to_pylist(), dtype=np.float64)
+    stored = np.array(table.column("joint_state").to_pylist(), dtype=np.int8)
+    assert np.array_equal(probe.augmented(q, skeleton), stored)

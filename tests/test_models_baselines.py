@@ -9,11 +9,11 @@ import math
 import torch
 
 from hmpo.models.baselines import JointAngleEKF, SkeletonTree, constant_velocity, zero_velocity
-from hmpo.models.baselines.kinematics import bone_basis, forward_kinematics
+from hmpo.models.baselines.bone_tree import bone_basis, forward_kinematics
 from hmpo.models.config import EKFConfig
 from hmpo.models.pose import fill_unseen
-from hmpo.models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 from hmpo.skeletons import KINECT_V2
+from hmpo.testing.samples import STICK_FIGURE, SYNTHETIC_JOINTS
 
 DT = 0.2
 H = 4
@@ -46,7 +46,7 @@ def _kinect_pose() -> torch.Tensor:
 
 
 def test_constant_velocity_uniform_motion_is_exact_despite_hidden_frames():
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     v = (0.4, -0.1, 0.25)
     hist = _translating(template, v, _times())[None]
     visible = torch.ones(1, H, 5, dtype=torch.bool)
@@ -59,7 +59,7 @@ def test_constant_velocity_uniform_motion_is_exact_despite_hidden_frames():
 
 
 def test_constant_velocity_with_padding_and_single_observation():
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     hist = _translating(template, (0.5, 0, 0), _times())[None]
     pad = torch.tensor([[True, True, False, False]])
     visible = torch.ones(1, H, 5, dtype=torch.bool)
@@ -72,7 +72,7 @@ def test_constant_velocity_with_padding_and_single_observation():
 
 
 def test_zero_velocity_holds_last_seen_and_fills_unseen_from_mean_pose():
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     hist = _translating(template, (0.3, 0, 0), _times())[None]
     visible = torch.ones(1, H, 5, dtype=torch.bool)
     visible[0, 2:, 1] = False  # neck lost for the last two frames
@@ -92,7 +92,7 @@ def test_zero_velocity_holds_last_seen_and_fills_unseen_from_mean_pose():
 
 
 def test_fill_unseen_without_any_measurement_returns_mean_pose():
-    mean_pose = torch.as_tensor(_TEMPLATE)
+    mean_pose = torch.as_tensor(STICK_FIGURE)
     out = fill_unseen(
         torch.zeros(1, 5, 3, dtype=torch.float64), torch.zeros(1, 5, dtype=torch.bool), mean_pose
     )
@@ -128,7 +128,7 @@ def test_ekf_hidden_frame_is_predict_only_and_still_exact():
 def test_ekf_constant_rate_bone_rotation_is_exact_where_constant_velocity_is_not():
     # The left hand's bone turns at 1 rad/s in the plane of its first direction and e2
     # (the camera axis least aligned with it, here z): linear motion of its angle.
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     tree = SkeletonTree.from_joint_set(SYNTHETIC_JOINTS)
     neck, hand = 1, 3
     d0 = template[hand] - template[neck]
@@ -159,7 +159,7 @@ def test_ekf_constant_rate_bone_rotation_is_exact_where_constant_velocity_is_not
 
 
 def test_ekf_joint_never_seen_and_empty_history_are_finite():
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     hist = _translating(template, (0.2, 0, 0), _times())[None].repeat(2, 1, 1, 1)
     visible = torch.ones(2, H, 5, dtype=torch.bool)
     visible[0, :, 2] = False  # head never seen

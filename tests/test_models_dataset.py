@@ -11,8 +11,9 @@ import torch
 from hmpo.demo.build import build_demo_dataset
 from hmpo.models.config import load_config
 from hmpo.models.evaluate import evaluate
+from hmpo.models.factory import build_encoder
 from hmpo.models.features import SampleStore
-from hmpo.models.train import build_encoder, train_run
+from hmpo.models.train import train_run
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
 

@@ -6,11 +6,11 @@ import pytest
 import torch
 
 from hmpo.models.config import load_config
+from hmpo.models.factory import build_model
 from hmpo.models.network import HMPONet
 from hmpo.models.resnet import ResNet18, load_torchvision_weights
-from hmpo.models.synthetic import SyntheticOcclusionDataset
-from hmpo.models.train import build_model
 from hmpo.models.variants import ALL_CHANNELS, VARIANTS, get_variant
+from hmpo.testing.samples import SyntheticOcclusionDataset
 
 # A sample of torchvision.models.resnet18().state_dict() keys, written down by hand.
 TORCHVISION_KEYS = (

@@ -11,6 +11,7 @@ import torch
 
 from hmpo.demo.build import build_demo_dataset
 from hmpo.models.config import load_config
+from hmpo.models.factory import build_encoder
 from hmpo.models.features import SampleStore
 from hmpo.models.pretrain import (
     LeakError,
@@ -19,7 +20,6 @@ from hmpo.models.pretrain import (
     pretrain,
     sequence_digests,
 )
-from hmpo.models.train import build_encoder
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
 

@@ -93,6 +93,25 @@ def test_rebuilt_data_retrains_and_keeps_the_old_run(tmp_path):
     assert load_checkpoint(out / CHECKPOINT)["identity"]["source"] != old["identity"]["source"]
 
 
+def test_a_trained_model_loads_without_importing_the_trainer(tmp_path):
+    config = load_config("tiny", {"train.epochs": 1})
+    _run(tmp_path, "run", config)
+    code = (
+        "import sys\n"
+        "from hmpo.models.config import load_config\n"
+        "from hmpo.models.loading import load_trained\n"
+        "model = load_trained(sys.argv[1], load_config('tiny', {'train.epochs': 1}), 'hmpo')\n"
+        "assert 'hmpo.models.train' not in sys.modules, 'loading imported the trainer'\n"
+        "print(type(model).__name__)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "run")],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0 and done.stdout.strip() == "HMPONet", done.stderr[-2000:]
+
+
 @pytest.mark.parametrize("variant", ["baseline", "hmpo"])
 def test_torchrun_two_cpu_processes(tmp_path, variant):
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))

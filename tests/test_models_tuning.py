@@ -24,8 +24,8 @@ from hmpo.models.features import SampleStore
 from hmpo.models.losses import joint_valid_mask
 from hmpo.models.metrics import CM, error_distance
 from hmpo.models.report import VERDICT_RULE, claims, claims_text, verdict
-from hmpo.models.synthetic import _TEMPLATE, SYNTHETIC_JOINTS
 from hmpo.reference import PAPER
+from hmpo.testing.samples import STICK_FIGURE, SYNTHETIC_JOINTS
 
 DT = 0.2
 H = 4
@@ -195,7 +195,7 @@ def _oscillating_folds(n_folds: int = 5, per_fold: int = 40, seed: int = 0) -> d
     """Folds of histories of a 5-joint figure swaying (root and hands on sines,
     periods of 4-6 s): extrapolating the current velocity for 3 s overshoots far past the sway."""
     g = np.random.default_rng(seed)
-    template = torch.as_tensor(_TEMPLATE)
+    template = torch.as_tensor(STICK_FIGURE)
     t_hist = (torch.arange(H, dtype=torch.float64) - (H - 1)) * DT
     times = torch.cat([t_hist, torch.tensor(HORIZONS, dtype=torch.float64)])
     folds = {}

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dataset_fixtures import build_mocap, build_utkinect, build_watchnpatch
 
 import hmpo.demo.build
 from hmpo.loaders import get_reader
@@ -23,6 +22,7 @@ from hmpo.loaders.motion import (
 from hmpo.loaders.sequence import TRACKED, Sequence
 from hmpo.reference import REAL_MOTION
 from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP
+from hmpo.testing.datasets import build_mocap, build_utkinect, build_watchnpatch
 
 
 def make_sequence(skeleton, timestamps, joint_set=KINECT_V1) -> Sequence:

@@ -36,7 +36,7 @@ MAPPED = {
 DATA_FILES = [
     "hmpo/models/weights/demo_encoders.pt",
     "hmpo/models/configs/demo.json",
-    "hmpo/pipeline/data/action_kinds.json",
+    "hmpo/action_kinds.json",
     "hmpo/loaders/formats/occlusion_mocap_qualisys_to_camera.json",
     "hmpo/demo/LICENSE-DeepMimic.txt",
 ]

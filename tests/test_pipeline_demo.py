@@ -7,8 +7,9 @@ import numpy as np
 
 from hmpo.demo import build
 from hmpo.manifests import load_info, read_manifest
-from hmpo.pipeline.cli import main
+from hmpo.pipeline.augment_command import main
 from hmpo.pipeline.contact_sheet import pick_rows
+from hmpo.renderers import preview
 
 
 def test_augment_the_demo_and_draw_a_contact_sheet(tmp_path, capsys):
@@ -24,7 +25,9 @@ def test_augment_the_demo_and_draw_a_contact_sheet(tmp_path, capsys):
     table = read_manifest(out)
     assert all(p is not None for p in table.column("colour_path").to_pylist())
     image = cv2.imread(str(sheet))
-    assert image is not None and image.shape[0] > 0
+    assert image is not None and image.shape[0] > preview.HEADER_PX
+    # Column titles over the rows, as hmpo preview's sheet has (tiles 240 wide).
+    assert np.array_equal(image[: preview.HEADER_PX], preview.sheet_header(240))
     # A second run skips every unit.
     assert main(args) == 0
     report = json.loads((out / "report.json").read_text())

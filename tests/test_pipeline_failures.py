@@ -12,20 +12,20 @@ from hmpo.loaders.formats.watchnpatch import WatchNPatchWriter
 from hmpo.manifests import load_info, parquet, read_manifest
 from hmpo.manifests.layout import manifest_path, sidecar_path
 from hmpo.pipeline import stage_robot
-from hmpo.pipeline.cli import main
+from hmpo.pipeline.augment_command import main
 from hmpo.pipeline.executors import LocalExecutor
 from hmpo.pipeline.motion import MotionFailure, MotionParams
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import (
+from hmpo.pipeline.versions import unit_seed
+from hmpo.pipeline.worker import Task, UnitResult
+from hmpo.testing.walking import (
     CLASSES,
     SMALL_COLOUR,
     SMALL_DEPTH,
     build_dataset,
     walking_sequence,
 )
-from hmpo.pipeline.versions import unit_seed
-from hmpo.pipeline.worker import Task, UnitResult
 
 STAGES = ("index", "robot", "occlusion", "folds")
 

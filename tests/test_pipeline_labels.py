@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from hmpo.manifests.schema import OCCLUDED, OUTSIDE, VISIBLE
-from hmpo.pipeline import labels as rules
-from hmpo.pipeline.actions import ActionKinds
+from hmpo import labels as rules
+from hmpo.action_kinds import ActionKinds
+from hmpo.labels import OCCLUDED, OUTSIDE, VISIBLE
 from hmpo.pipeline.folds import assign_folds, frames_per_fold
 from hmpo.skeletons import KINECT_V1, KINECT_V2, OCCLUSION_MOCAP
 

@@ -5,7 +5,7 @@ import pytest
 from hmpo.pipeline.fingerprint import product_digests
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import build_dataset
+from hmpo.testing.walking import build_dataset
 
 ray = pytest.importorskip("ray")
 

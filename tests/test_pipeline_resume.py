@@ -19,7 +19,7 @@ from hmpo.pipeline.fingerprint import product_digests
 from hmpo.pipeline.motion import MotionParams
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import (
+from hmpo.testing.walking import (
     CLASSES,
     SMALL_COLOUR,
     SMALL_DEPTH,
@@ -150,7 +150,7 @@ def test_result_order_does_not_change_the_product(raw, tmp_path, monkeypatch):
 
 def _augment(root: Path, out: Path) -> list[str]:
     return [
-        sys.executable, "-m", "hmpo.pipeline.cli", "--dataset", "watchnpatch", "--root", str(root),
+        sys.executable, "-m", "hmpo.pipeline.augment_command", "--dataset", "watchnpatch", "--root", str(root),
         "--out", str(out), "--workers", "2", "--no-progress",
     ]  # fmt: skip
 

@@ -5,17 +5,18 @@ import json
 import numpy as np
 import pytest
 
+from hmpo import labels as rules
+from hmpo.action_kinds import ActionKinds
+from hmpo.labels import OCCLUDED, OUTSIDE, VISIBLE
 from hmpo.loaders import get_reader
 from hmpo.manifests import load_info, read_manifest
 from hmpo.manifests.layout import manifest_path, sidecar_path
-from hmpo.manifests.schema import FUTURE_OFFSETS_S, OCCLUDED, OUTSIDE, VISIBLE
-from hmpo.pipeline import labels as rules
-from hmpo.pipeline.actions import ActionKinds
+from hmpo.manifests.schema import FUTURE_OFFSETS_S
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
-from hmpo.pipeline.synthetic import build_dataset
 from hmpo.robot import load_fetch
 from hmpo.skeletons import KINECT_V2
+from hmpo.testing.walking import build_dataset
 
 
 @pytest.fixture(scope="module")

@@ -9,14 +9,14 @@ from hmpo.planner.config import PlannerConfig
 from hmpo.planner.costs import human_collision_cost, static_collision_cost
 from hmpo.planner.geometry import Boxes
 from hmpo.planner.human import HumanPrediction, capsule_radius
-from hmpo.planner.occlusion import joint_weights, occlusion_cost
+from hmpo.planner.occlusion_cost import joint_weights, occlusion_cost
 
 I3 = np.eye(3)
 
 
 @pytest.fixture(scope="module")
 def robot_model():
-    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.arm_model import ArmModel
     from hmpo.robot import load_fetch
 
     return ArmModel(load_fetch())
@@ -24,7 +24,7 @@ def robot_model():
 
 @pytest.fixture(scope="module")
 def occlusion_scene_fixture(robot_model):
-    from hmpo.planner.scenes import occlusion_scene
+    from hmpo.testing.scenes import occlusion_scene
 
     return occlusion_scene(robot_model)
 

@@ -12,7 +12,7 @@ from hmpo.planner.human import HumanPrediction
 
 @pytest.fixture(scope="module")
 def model():
-    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.arm_model import ArmModel
     from hmpo.robot import load_fetch
 
     return ArmModel(load_fetch())
@@ -20,7 +20,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def occ_scene(model):
-    from hmpo.planner.scenes import occlusion_scene
+    from hmpo.testing.scenes import occlusion_scene
 
     return occlusion_scene(model)
 

@@ -12,7 +12,7 @@ from hmpo.planner.trajectory import Trajectory
 
 @pytest.fixture(scope="module")
 def model():
-    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.arm_model import ArmModel
     from hmpo.robot import load_fetch
 
     return ArmModel(load_fetch())
@@ -20,7 +20,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def walker():
-    from hmpo.planner.scenes import synthetic_walker
+    from hmpo.testing.walking import synthetic_walker
 
     return synthetic_walker(seconds=10.0)
 
@@ -106,8 +106,8 @@ def test_closed_loop_episode_succeeds_and_replans_fast_enough(model, walker):
 
 def test_plots_are_written(model, tmp_path):
     from hmpo.planner.plots import joint_view, occlusion_view, top_view
-    from hmpo.planner.scenes import occlusion_scene
     from hmpo.planner.simulate import run_episode
+    from hmpo.testing.scenes import occlusion_scene
 
     scene = occlusion_scene(model)
     ep = run_episode(scene, model, PlannerConfig.baseline())

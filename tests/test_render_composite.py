@@ -24,7 +24,7 @@ from hmpo.renderers import (
     joint_occlusion,
     sample_arm_in_view,
 )
-from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
+from hmpo.testing.images import synthetic_colour, synthetic_depth
 
 
 class CubeRobot:

@@ -4,9 +4,15 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from hmpo.camera import UTKINECT_COLOUR, WATCHNPATCH_DEPTH, PinholeCamera
+from hmpo.camera import (
+    UTKINECT_COLOUR,
+    WATCHNPATCH_DEPTH,
+    PinholeCamera,
+    linearize_depth,
+    opengl_projection,
+)
 from hmpo.renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
-from hmpo.renderers.reference import linearize_depth, opengl_projection, tiny_render
+from hmpo.renderers.reference import tiny_render
 
 CAMERA = PinholeCamera(640, 480, 470.0, 470.0, 332.516, 289.056)
 
@@ -58,9 +64,9 @@ def test_box_face_coverage_is_pixel_exact(client):
 
 
 def test_projection_rejects_distortion_and_depth_linearizes():
-    with pytest.raises(ValueError):
-        opengl_projection(PinholeCamera(640, 480, 500.0, 500.0, 320.0, 240.0, k1=0.05))
     near, far = 0.01, 20.0
+    with pytest.raises(ValueError):
+        opengl_projection(PinholeCamera(640, 480, 500.0, 500.0, 320.0, 240.0, k1=0.05), near, far)
     p = opengl_projection(CAMERA, near, far)
     z = np.array([0.5, 1.0, 4.0])
     clip = p @ np.stack([np.zeros(3), np.zeros(3), -z, np.ones(3)])

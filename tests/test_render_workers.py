@@ -10,7 +10,7 @@ from torch.utils.data import DataLoader, Dataset
 from hmpo.camera import KINECT_V1_DEPTH_TO_COLOUR, UTKINECT_COLOUR, UTKINECT_DEPTH
 from hmpo.renderers import RobotRenderer, TinyRendererReference, sample_arm_in_view
 from hmpo.renderers.robot_adapter import default_robot
-from hmpo.renderers.synthetic import synthetic_colour, synthetic_depth
+from hmpo.testing.images import synthetic_colour, synthetic_depth
 
 
 class RenderedFrames(Dataset):

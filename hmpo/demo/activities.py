@@ -23,7 +23,7 @@ labels do: ``take-item``, ``put-down-item`` (on the table), ``put-back-item``
 ``sit-down``, ``sit``, ``stand-up``, ``pick-up`` (from the floor), ``wave``
 and ``point`` (at the robot), and for the walks ``walk`` and ``carry`` (with
 the item in hand). Their hand / whole-body kinds are in
-``pipeline/data/action_kinds.json``.
+``hmpo/action_kinds.json``.
 """
 
 from __future__ import annotations

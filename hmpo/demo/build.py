@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpo.atomic import atomic_write_text
 from hmpo.loaders.sequence import INFERRED, TRACKED, Sequence
 from hmpo.skeletons import KINECT_V2
 
@@ -71,7 +72,7 @@ def split_test_names(n_sequences: int) -> list[str]:
 
 def code_version() -> str:
     """Hash of everything that decides the bytes written: this package, the writer, libraries."""
-    from hmpo.loaders.formats import common, watchnpatch, watchnpatch_body
+    from hmpo.loaders.formats import common, watchnpatch, watchnpatch_body, writer
 
     h = hashlib.sha256()
     files = sorted(Path(__file__).parent.glob("*.py"))
@@ -81,6 +82,7 @@ def code_version() -> str:
             common,
             watchnpatch,
             watchnpatch_body,
+            writer,
         )
     ]
     files.append(Path(__file__).parents[1] / "camera.py")
@@ -245,7 +247,7 @@ def build_demo_dataset(
         jobs = [(i, n_frames, fps, scale, seed, tmp, n_sequences) for i in range(n_sequences)]
         for _ in _run(jobs, max(1, min(workers, n_sequences)), progress):
             pass
-        (tmp / MARKER).write_text(json.dumps(parameters, indent=2, sort_keys=True) + "\n")
+        atomic_write_text(tmp / MARKER, json.dumps(parameters, indent=2, sort_keys=True) + "\n")
         _replace_dir(tmp, root)
     finally:
         if tmp.exists():

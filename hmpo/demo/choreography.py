@@ -211,18 +211,9 @@ class ClipLibrary:
             self._placed[key] = pose, place(pose, seg.yaw, (0.0, 0.0))
         return self._placed[key]
 
-    def clip_joints(
-        self,
-        name: str,
-        phase: float,
-        n: int,
-        frames=None,
-        rate: float = 1.0,
-        carry: bool = False,
-    ) -> np.ndarray:
-        """(n, 25, 3) Kinect joints of :meth:`clip_pose` in the z-up frame, the first root
-        at the origin."""
-        pose = self.clip_pose(name, phase, n, frames, rate, carry)
+    def pose_joints(self, pose: Pose) -> np.ndarray:
+        """(n, 25, 3) Kinect joints of n clip-frame poses (:meth:`clip_pose`) in the z-up
+        frame, the first root at the origin."""
         return retarget.kinect_joints(*self.fk.link_frames(place(pose, 0.0, (0.0, 0.0))))
 
     def labels(self, seg: Segment, k: np.ndarray) -> list[str]:
@@ -488,8 +479,8 @@ class _Planner:
         heading = math.atan2(target[1] - origin[1], target[0] - origin[0])
         yaw = heading - self.walk_direction
         frames = np.arange(lead, handover + 1)
-        joints = self.lib.clip_joints(LOCOMOTION, phase, 0, frames=frames, rate=rate,
-                                      carry=self.holding)  # fmt: skip
+        walk = self.lib.clip_pose(LOCOMOTION, phase, 0, frames, rate, carry=self.holding)
+        joints = self.lib.pose_joints(walk)
         joints[..., :2] -= joints[0, 0, :2]
         if not self.fits(joints, yaw, origin, walk=True):
             return None
@@ -504,7 +495,7 @@ class _Planner:
         activity = self.script(stop, origin)
         name = self.lib.register(activity)
         length = int(math.floor(activity.clip.duration * self.fps)) + 1
-        joints = self.lib.clip_joints(name, 0.0, length)
+        joints = self.lib.pose_joints(self.lib.clip_pose(name, 0.0, length))
         if not self.fits(joints, stop.yaw, origin, walk=False):
             return None
         return Segment(name, start, length, blend_in, 0.0, stop.yaw, tuple(origin))

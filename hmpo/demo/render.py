@@ -1,9 +1,10 @@
 """Render the person in the room as a Kinect v2 would see it: colour and metric depth.
 
 pybullet's CPU TinyRenderer draws the frames through an OpenGL projection built
-from the pinhole intrinsics (:func:`projection_matrix`), so that a point lands
-on the pixel :meth:`hmpo.camera.PinholeCamera.project` gives; depth is the
-z-buffer linearised to metres along the optical axis (:func:`linearise_depth`).
+from the pinhole intrinsics (:func:`hmpo.camera.opengl_projection`, shared with the
+reference renderer), so that a point lands on the pixel
+:meth:`hmpo.camera.PinholeCamera.project` gives; depth is the z-buffer linearised
+to metres along the optical axis (:func:`hmpo.camera.linearize_depth`).
 The colour and depth images come from their own cameras: the depth camera sits
 at ``KINECT_V2_DEPTH_TO_COLOUR`` in the colour frame, like the Kinect's two
 sensors, with zero where the Kinect would have no reading.
@@ -34,6 +35,10 @@ from hmpo.camera import (
     WATCHNPATCH_COLOUR,
     WATCHNPATCH_DEPTH,
     PinholeCamera,
+    linearize_depth,
+    opengl_projection,
+    opengl_view,
+    pybullet_matrix,
 )
 from hmpo.demo import quat, scene
 from hmpo.demo.mocap import LINK
@@ -48,44 +53,18 @@ LIGHT = {
     "lightSpecularCoeff": 0.05,
     "shadow": 0,
 }
-_OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL cameras look down -z with y up
 
 
 def projection_matrix(camera: PinholeCamera, near: float = NEAR, far: float = FAR) -> list[float]:
-    """OpenGL projection (column-major, as pybullet takes it) for a pinhole camera.
-
-    Derived so that a point in the optical frame (x right, y down, z forward)
-    lands on the pixel ``camera.project`` gives (pixel centres at integers).
-    With x_gl = x, y_gl = -y, z_gl = -z the clip w is z, and TinyRenderer maps
-    NDC to pixels as u = (x_ndc + 1) W / 2 and v = (1 - y_ndc) H / 2 - 1 (no
-    half-pixel shift, rows flipped; measured, and pinned by
-    tests/test_demo_render.py). Solving u = fx x / z + cx and
-    v = fy y / z + cy for the matrix gives P00 = 2 fx / W,
-    P02 = 1 - 2 cx / W, P11 = 2 fy / H, P12 = 2 (cy + 1) / H - 1, and the
-    usual depth rows for ``near`` and ``far``.
-    """
-    w, h = camera.width, camera.height
-    m = np.zeros((4, 4))
-    m[0, 0] = 2.0 * camera.fx / w
-    m[0, 2] = 1.0 - 2.0 * camera.cx / w
-    m[1, 1] = 2.0 * camera.fy / h
-    m[1, 2] = 2.0 * (camera.cy + 1.0) / h - 1.0
-    m[2, 2] = -(far + near) / (far - near)
-    m[2, 3] = -2.0 * far * near / (far - near)
-    m[3, 2] = -1.0
-    return m.T.reshape(-1).tolist()
+    """OpenGL projection of a pinhole camera (:func:`hmpo.camera.opengl_projection`, pinned
+    by tests/test_demo_render.py), as pybullet takes it."""
+    return pybullet_matrix(opengl_projection(camera, near, far))
 
 
 def view_matrix(world_from_optical: np.ndarray) -> list[float]:
-    """OpenGL view matrix (column-major) of a camera whose optical frame has this world pose."""
-    optical_from_world = np.linalg.inv(np.asarray(world_from_optical, dtype=np.float64))
-    return (_OPTICAL_TO_GL @ optical_from_world).T.reshape(-1).tolist()
-
-
-def linearise_depth(zbuffer: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
-    """Metres along the optical axis from an OpenGL [0, 1] depth buffer."""
-    d = np.asarray(zbuffer, dtype=np.float64)
-    return far * near / (far - (far - near) * d)
+    """OpenGL view matrix of a camera whose optical frame has this world pose, as pybullet
+    takes it."""
+    return pybullet_matrix(opengl_view(np.linalg.inv(np.asarray(world_from_optical, float))))
 
 
 def to_kinect_depth(metres: np.ndarray, valid: tuple[float, float] = DEPTH_RANGE) -> np.ndarray:
@@ -443,9 +422,8 @@ class SceneRenderer:
         )
         rgb, _ = self._frame(self._colour)
         _, z = self._frame(self._depth)
-        background = z >= 1.0
-        depth = to_kinect_depth(linearise_depth(z))
-        depth[background] = 0.0
+        # Where nothing was drawn the depth is +inf: no reading (0), as the Kinect gives.
+        depth = to_kinect_depth(linearize_depth(z, NEAR, FAR))
         return np.ascontiguousarray(rgb), depth
 
     def close(self) -> None:

@@ -110,14 +110,6 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     shared_atomic_write_bytes(path, data, durable=False)
 
 
-def writable_frame_numbers(name: str, sequence) -> np.ndarray:
-    """The sequence's frame numbers as int64; writers refuse negative or non-increasing ones."""
-    frames = np.asarray(sequence.frame_numbers, dtype=np.int64)
-    if len(frames) and (frames[0] < 0 or np.any(np.diff(frames) <= 0)):
-        raise ValueError(f"{name}: frame numbers must be >= 0 and strictly increasing")
-    return frames
-
-
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
@@ -170,16 +162,6 @@ def encode_image(image: np.ndarray, ext: str, jpeg_quality: int = 90) -> bytes:
     if not ok:
         raise ValueError(f"OpenCV could not encode a {image.dtype} {image.shape} image as {ext}")
     return buffer.tobytes()
-
-
-def check_count(items: Iterable | None, n: int, what: str) -> list:
-    """``items`` as a list of exactly ``n`` entries (empty list when ``items`` is None)."""
-    if items is None:
-        return []
-    items = list(items)
-    if len(items) != n:
-        raise ValueError(f"{what}: got {len(items)} for {n} frames")
-    return items
 
 
 # ------------------------------------------------------------------------ MAT files

@@ -9,6 +9,7 @@ lines after it survive.
 from __future__ import annotations
 
 import bisect
+from collections import Counter
 from collections.abc import Callable
 
 import numpy as np
@@ -106,13 +107,22 @@ def order_detail(frames: np.ndarray, keep: np.ndarray, i: int) -> str:
     return ", ".join(parts)
 
 
+def count_missing_images(notes: Counter, colour: list[str | None], depth: list[str | None]) -> int:
+    """Frames without a colour / depth image, counted in ``notes`` (``missing_colour``,
+    ``missing_depth``); returns both together (``Sequence.missing_images``)."""
+    notes["missing_colour"] += colour.count(None)
+    notes["missing_depth"] += depth.count(None)
+    return colour.count(None) + depth.count(None)
+
+
 def screen_images(
     reader,
     colour: list[str | None],
     depth: list[str | None],
     frames: np.ndarray,
-) -> tuple[np.ndarray, list[QuarantinedFrame]]:
-    """(keep mask, quarantined) after checking every frame's images (see ``image_checks``).
+) -> tuple[np.ndarray, list[str | None], list[str | None], list[QuarantinedFrame]]:
+    """(keep mask, kept colour paths, kept depth paths, quarantined) after checking every
+    frame's images (see ``image_checks``).
 
     ``reader`` gives ``root``, ``colour_format``, ``depth_format``, ``verify_images`` and,
     for the full decode, ``load_colour`` / ``load_depth``.
@@ -132,4 +142,6 @@ def screen_images(
             if found is not None:
                 keep[i] = False
                 quarantine.append(QuarantinedFrame(rel, found[0], found[1], frame=int(frames[i])))
-    return keep, quarantine
+    colour = [p for p, k in zip(colour, keep, strict=True) if k]
+    depth = [p for p, k in zip(depth, keep, strict=True) if k]
+    return keep, colour, depth, quarantine

@@ -26,9 +26,7 @@ import numpy as np
 from hmpo.camera import OCCLUSION_MOCAP_COLOUR, OCCLUSION_MOCAP_DEPTH, PinholeCamera
 from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, positive, register_reader
 from hmpo.loaders.formats.common import (
-    atomic_write_bytes,
     atomic_write_text,
-    check_count,
     encode_image,
     list_names,
     load_colour_image,
@@ -36,10 +34,19 @@ from hmpo.loaders.formats.common import (
     parse_number_lines,
     read_cameras,
     read_text,
-    writable_frame_numbers,
-    write_cameras,
 )
-from hmpo.loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
+from hmpo.loaders.formats.frame_checks import (
+    coordinate_detail,
+    count_missing_images,
+    joint_states,
+    screen_images,
+)
+from hmpo.loaders.formats.writer import (
+    DatasetWriter,
+    depth_uint16,
+    unwritten_joints,
+    writable_frame_numbers,
+)
 from hmpo.loaders.sequence import (
     NOT_TRACKED,
     TRACKED,
@@ -205,17 +212,14 @@ class OcclusionMocapReader(DatasetReader):
         frames = frames[good]
         colour = [f"{name}/rgb/{rgb[n]}" if n in rgb else None for n in frames.tolist()]
         depth = [f"{name}/depth/{dep[n]}" if n in dep else None for n in frames.tolist()]
-        ok, bad_images = screen_images(self, colour, depth, frames)
+        ok, colour, depth, bad_images = screen_images(self, colour, depth, frames)
         quarantine += bad_images
         keep = np.flatnonzero(good)[ok]
         frames, camera, missing = frames[ok], camera[keep], missing[keep]
-        colour = [p for p, g in zip(colour, ok, strict=True) if g]
-        depth = [p for p, g in zip(depth, ok, strict=True) if g]
         skeleton = camera.copy()
         skeleton[missing] = np.nan
         notes["missing_joints"] += int(missing.sum())
-        notes["missing_colour"] += colour.count(None)
-        notes["missing_depth"] += depth.count(None)
+        n_missing = count_missing_images(notes, colour, depth)
         quarantine.sort(key=lambda q: (q.file != rel, q.line or 0, q.frame or 0))
         return Sequence(
             dataset=self.name,
@@ -229,7 +233,7 @@ class OcclusionMocapReader(DatasetReader):
             tracking=np.where(missing, NOT_TRACKED, TRACKED).astype(np.int8),
             labels=[None] * len(frames),
             quarantine=quarantine,
-            missing_images=colour.count(None) + depth.count(None),
+            missing_images=n_missing,
             notes=dict(+notes),
         )
 
@@ -320,7 +324,7 @@ class OcclusionMocapReader(DatasetReader):
         return (raw.astype(np.float64) * self.depth_scale_to_m).astype(np.float32)
 
 
-class OcclusionMocapWriter:
+class OcclusionMocapWriter(DatasetWriter):
     """Writes sequences in the Occlusion MoCap layout (the inverse of :class:`OcclusionMocapReader`).
 
     One record per frame, in frame order; timestamps are written in
@@ -329,6 +333,8 @@ class OcclusionMocapWriter:
     ``finish`` writes ``qualisys_to_camera.json`` when ``transform`` is not the
     packaged default, and ``hmpo_cameras.json`` when a camera is not the default.
     """
+
+    default_colour, default_depth = OCCLUSION_MOCAP_COLOUR, OCCLUSION_MOCAP_DEPTH
 
     def __init__(
         self,
@@ -339,8 +345,7 @@ class OcclusionMocapWriter:
         timestamp_unit_s: float = 1e-3,
         depth_scale_to_m: float = 1e-3,
     ) -> None:
-        self.root = Path(root)
-        self.colour_camera, self.depth_camera = colour_camera, depth_camera
+        super().__init__(root, colour_camera, depth_camera)
         self.transform = default_transform() if transform is None else np.asarray(transform, float)
         self.timestamp_unit_s = timestamp_unit_s
         self.depth_scale_to_m = depth_scale_to_m
@@ -354,30 +359,32 @@ class OcclusionMocapWriter:
     ) -> None:
         frames = writable_frame_numbers(name, sequence)
         skeleton = np.asarray(sequence.skeleton, dtype=np.float64)
-        missing = ~np.isfinite(skeleton).all(axis=2) | (
-            np.asarray(sequence.tracking) == NOT_TRACKED
-        )
         rotation, offset = self.transform[:3, :3], self.transform[:3, 3]
-        mm = np.where(missing[..., None], 0.0, ((skeleton - offset) @ rotation) * 1000.0)
+        mm = np.where(
+            unwritten_joints(sequence)[..., None], 0.0, ((skeleton - offset) @ rotation) * 1000.0
+        )
         stamps = np.asarray(sequence.timestamps, dtype=np.float64) / self.timestamp_unit_s
         lines = [
             f"{t:.6f} {t:.6f} " + " ".join(f"{v:.6f}" for v in row)
             for t, row in zip(stamps.tolist(), mm.reshape(len(frames), -1).tolist(), strict=False)
         ]
         atomic_write_text(self.root / name / GROUND_TRUTH, "".join(line + "\n" for line in lines))
-        for n, image in zip(
-            frames.tolist(), check_count(colour_images, len(frames), "colour images"), strict=False
-        ):
-            atomic_write_bytes(self.root / name / "rgb" / f"{n}.png", encode_image(image, ".png"))
-        for n, image in zip(
-            frames.tolist(), check_count(depth_images, len(frames), "depth images"), strict=False
-        ):
-            raw = np.round(np.nan_to_num(np.asarray(image, np.float64)) / self.depth_scale_to_m)
-            if raw.min(initial=0) < 0 or raw.max(initial=0) > 65535:
-                raise ValueError(f"{name} frame {n}: depth does not fit 16 bits at this scale")
-            atomic_write_bytes(
-                self.root / name / "depth" / f"{n}.png", encode_image(raw.astype(np.uint16), ".png")
-            )
+        self.write_images(
+            frames,
+            colour_images,
+            "colour images",
+            lambda n: self.root / name / "rgb" / f"{n}.png",
+            lambda n, image: encode_image(image, ".png"),
+        )
+        self.write_images(
+            frames,
+            depth_images,
+            "depth images",
+            lambda n: self.root / name / "depth" / f"{n}.png",
+            lambda n, image: encode_image(
+                depth_uint16(image, self.depth_scale_to_m, f"{name} frame {n}"), ".png"
+            ),
+        )
 
     def finish(self) -> None:
         path = self.root / TRANSFORM_FILE
@@ -390,10 +397,4 @@ class OcclusionMocapWriter:
                 "units": "p_camera_m = T @ [p_qualisys_m, 1]",
             }
             atomic_write_text(path, json.dumps(data, indent=2) + "\n")
-        write_cameras(
-            self.root,
-            self.colour_camera,
-            self.depth_camera,
-            OCCLUSION_MOCAP_COLOUR,
-            OCCLUSION_MOCAP_DEPTH,
-        )
+        self.write_cameras()

@@ -86,6 +86,11 @@ def read_opencv_xml_image(path: Path, shown: str) -> np.ndarray:
 
 def write_opencv_xml_image(path: Path, image: np.ndarray) -> None:
     """Write a (height, width) integer or float image in the legacy format, one row per line."""
+    atomic_write_text(path, opencv_xml_image_text(image, Path(path).stem))
+
+
+def opencv_xml_image_text(image: np.ndarray, tag: str) -> str:
+    """The file text of :func:`write_opencv_xml_image`; ``tag`` (the file's stem) names the node."""
     image = np.asarray(image)
     if image.ndim != 2 or image.dtype not in _DT_CODE:
         raise ValueError(
@@ -94,8 +99,7 @@ def write_opencv_xml_image(path: Path, image: np.ndarray) -> None:
     height, width = image.shape
     text_of = (lambda v: f"{v:.9g}") if image.dtype.kind == "f" else str
     rows = "\n".join("    " + " ".join(map(text_of, row)) for row in image.tolist())
-    tag = Path(path).stem
-    text = (
+    return (
         '<?xml version="1.0"?>\n<opencv_storage>\n'
         f'<{tag} type_id="opencv-image">\n'
         f"  <width>{width}</width>\n  <height>{height}</height>\n"
@@ -103,4 +107,3 @@ def write_opencv_xml_image(path: Path, image: np.ndarray) -> None:
         f"  <dt>{_DT_CODE[image.dtype]}</dt>\n"
         f"  <data>\n{rows}</data></{tag}>\n</opencv_storage>\n"
     )
-    atomic_write_text(path, text)

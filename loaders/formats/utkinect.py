@@ -24,31 +24,35 @@ from hmpo.camera import (
     kinect_to_optical,
     optical_to_kinect,
 )
-from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
+from hmpo.loaders.base import MAX_DISTANCE_M, positive, register_reader
 from hmpo.loaders.formats.common import (
-    atomic_write_bytes,
     atomic_write_text,
-    check_count,
     encode_image,
     list_names,
     load_colour_image,
     parse_number_lines,
     read_cameras,
     read_text,
-    writable_frame_numbers,
-    write_cameras,
 )
 from hmpo.loaders.formats.frame_checks import (
     MAX_FRAME_NUMBER,
     coordinate_detail,
+    count_missing_images,
     frame_number_problems,
     in_order,
     joint_states,
     order_detail,
     screen_images,
 )
-from hmpo.loaders.formats.opencv_xml import read_opencv_xml_image, write_opencv_xml_image
+from hmpo.loaders.formats.kinect import KinectReader
+from hmpo.loaders.formats.opencv_xml import opencv_xml_image_text, read_opencv_xml_image
 from hmpo.loaders.formats.utkinect_labels import LabelBlock, paint_segments, parse_action_labels
+from hmpo.loaders.formats.writer import (
+    DatasetWriter,
+    depth_uint16,
+    unwritten_joints,
+    writable_frame_numbers,
+)
 from hmpo.loaders.sequence import (
     NOT_TRACKED,
     TRACKED,
@@ -67,7 +71,7 @@ def joints_file(name: str) -> str:
 
 
 @register_reader("utkinect")
-class UTKinectReader(DatasetReader):
+class UTKinectReader(KinectReader):
     """Reads UTKinect-Action3D.
 
     Parameters marked [?] in the dataset notes are not confirmed on the real data:
@@ -118,11 +122,10 @@ class UTKinectReader(DatasetReader):
         max_distance_m: float = MAX_DISTANCE_M,
         verify_images: bool = False,
     ) -> None:
-        super().__init__(root, max_distance_m, verify_images)
+        super().__init__(
+            root, depth_scale_to_m, x_right, strict_labels, max_distance_m, verify_images
+        )
         self.seconds_per_count = positive("seconds_per_count", seconds_per_count)
-        self.depth_scale_to_m = positive("depth_scale_to_m", depth_scale_to_m)
-        self.x_right = boolean("x_right", x_right)
-        self.strict_labels = boolean("strict_labels", strict_labels)
         # Kept frames are at least two counts apart: 30 frames/s at the default clock.
         self.fps = 0.5 / self.seconds_per_count
         self._depth_to_colour = KINECT_V1_DEPTH_TO_COLOUR
@@ -229,19 +232,16 @@ class UTKinectReader(DatasetReader):
         quarantine += bad_labels
         rows, frames = rows[good], frames[good]
         colour, depth = self._image_paths(name, frames)
-        good, bad_images = screen_images(self, colour, depth, frames)
+        good, colour, depth, bad_images = screen_images(self, colour, depth, frames)
         quarantine += bad_images
         rows, frames = rows[good], frames[good]
-        colour = [p for p, g in zip(colour, good, strict=True) if g]
-        depth = [p for p, g in zip(depth, good, strict=True) if g]
         skeleton = kinect_to_optical(xyz[rows], self.x_right)
         skeleton[missing[rows]] = np.nan
         tracking = np.where(missing[rows], NOT_TRACKED, TRACKED).astype(np.int8)
         notes["missing_joints"] += int(missing[rows].sum())
         labels, label_notes = self._labels(name, frames)
         notes.update(label_notes)
-        notes["missing_colour"] += colour.count(None)
-        notes["missing_depth"] += depth.count(None)
+        n_missing = count_missing_images(notes, colour, depth)
         quarantine.sort(key=lambda q: _quarantine_order(q, rel))
         return Sequence(
             dataset=self.name,
@@ -256,7 +256,7 @@ class UTKinectReader(DatasetReader):
             labels=labels,
             quarantine=quarantine,
             duplicates_dropped=duplicates,
-            missing_images=colour.count(None) + depth.count(None),
+            missing_images=n_missing,
             notes=dict(+notes),
         )
 
@@ -326,7 +326,7 @@ def _first_int(line: str) -> int | None:
     return int(value) if value.is_integer() and 0 <= value < MAX_FRAME_NUMBER else None
 
 
-class UTKinectWriter:
+class UTKinectWriter(DatasetWriter):
     """Writes sequences in the UTKinect-Action3D layout (the inverse of :class:`UTKinectReader`).
 
     ``write_sequence`` writes the joints file and images; ``finish`` writes
@@ -335,6 +335,8 @@ class UTKinectWriter:
     the default. Missing joints are written as ``0 0 0``; depth in metres is
     written as ``round(depth / depth_scale_to_m)`` 16-bit integers.
     """
+
+    default_colour, default_depth = UTKINECT_COLOUR, UTKINECT_DEPTH
 
     def __init__(
         self,
@@ -345,8 +347,7 @@ class UTKinectWriter:
         depth_scale_to_m: float = 1e-4,
         jpeg_quality: int = 90,
     ) -> None:
-        self.root = Path(root)
-        self.colour_camera, self.depth_camera = colour_camera, depth_camera
+        super().__init__(root, colour_camera, depth_camera)
         self.x_right = x_right
         self.depth_scale_to_m = depth_scale_to_m
         self.jpeg_quality = jpeg_quality
@@ -365,27 +366,28 @@ class UTKinectWriter:
                 f"{name}: expected a (T, 20, 3) skeleton, got {sequence.skeleton.shape}"
             )
         xyz = optical_to_kinect(sequence.skeleton, self.x_right)
-        missing = ~np.isfinite(xyz).all(axis=2) | (np.asarray(sequence.tracking) == NOT_TRACKED)
-        xyz = np.where(missing[..., None], 0.0, xyz)
+        xyz = np.where(unwritten_joints(sequence)[..., None], 0.0, xyz)
         lines = [
             f"{n} " + " ".join(f"{v:.9g}" for v in row)
             for n, row in zip(frames.tolist(), xyz.reshape(len(frames), -1).tolist(), strict=False)
         ]
         atomic_write_text(self.root / joints_file(name), "".join(line + "\n" for line in lines))
-        for n, image in zip(
-            frames.tolist(), check_count(colour_images, len(frames), "colour images"), strict=False
-        ):
-            data = encode_image(image, ".jpg", self.jpeg_quality)
-            atomic_write_bytes(self.root / "RGB" / name / f"colorImg{n}.jpg", data)
-        for n, image in zip(
-            frames.tolist(), check_count(depth_images, len(frames), "depth images"), strict=False
-        ):
-            raw = np.round(np.nan_to_num(np.asarray(image, np.float64)) / self.depth_scale_to_m)
-            if raw.min(initial=0) < 0 or raw.max(initial=0) > 65535:
-                raise ValueError(f"{name} frame {n}: depth does not fit 16 bits at this scale")
-            write_opencv_xml_image(
-                self.root / "depth" / name / f"depthImg{n}.xml", raw.astype(np.uint16)
-            )
+        self.write_images(
+            frames,
+            colour_images,
+            "colour images",
+            lambda n: self.root / "RGB" / name / f"colorImg{n}.jpg",
+            lambda n, image: encode_image(image, ".jpg", self.jpeg_quality),
+        )
+        self.write_images(
+            frames,
+            depth_images,
+            "depth images",
+            lambda n: self.root / "depth" / name / f"depthImg{n}.xml",
+            lambda n, image: opencv_xml_image_text(
+                depth_uint16(image, self.depth_scale_to_m, f"{name} frame {n}"), f"depthImg{n}"
+            ).encode("utf-8"),
+        )
         block = [name]
         for label, start, end in _runs(frames, sequence.labels):
             if not label or ":" in label or len(label.split()) != 1:
@@ -395,9 +397,7 @@ class UTKinectWriter:
 
     def finish(self) -> None:
         atomic_write_text(self.root / LABEL_FILE, "".join(b + "\n" for b in self._blocks))
-        write_cameras(
-            self.root, self.colour_camera, self.depth_camera, UTKINECT_COLOUR, UTKINECT_DEPTH
-        )
+        self.write_cameras()
 
 
 def _runs(frames: np.ndarray, labels: list[str | None]) -> list[tuple[str, int, int]]:

@@ -29,12 +29,11 @@ from hmpo.camera import (
     kinect_to_optical,
     optical_to_kinect,
 )
-from hmpo.loaders.base import MAX_DISTANCE_M, DatasetReader, boolean, positive, register_reader
+from hmpo.loaders.base import MAX_DISTANCE_M, positive, register_reader
 from hmpo.loaders.formats.common import (
     atomic_write_bytes,
     cell_strings,
     cellstr,
-    check_count,
     encode_image,
     list_names,
     load_colour_image,
@@ -42,10 +41,16 @@ from hmpo.loaders.formats.common import (
     mat_bytes,
     mat_variable,
     read_cameras,
-    write_cameras,
 )
-from hmpo.loaders.formats.frame_checks import coordinate_detail, joint_states, screen_images
+from hmpo.loaders.formats.frame_checks import (
+    coordinate_detail,
+    count_missing_images,
+    joint_states,
+    screen_images,
+)
+from hmpo.loaders.formats.kinect import KinectReader
 from hmpo.loaders.formats.watchnpatch_body import build_body, read_body_file
+from hmpo.loaders.formats.writer import DatasetWriter, writable_frame_numbers
 from hmpo.loaders.sequence import NOT_TRACKED, DatasetFormatError, QuarantinedFrame, Sequence
 from hmpo.skeletons import KINECT_V2
 
@@ -57,7 +62,7 @@ def _bases(scene: str) -> list[str]:
 
 
 @register_reader("watchnpatch")
-class WatchNPatchReader(DatasetReader):
+class WatchNPatchReader(KinectReader):
     """Reads Watch-n-Patch; sequence names are ``<scene>/<folder>``, e.g. ``office/data_12-01-33``.
 
     Parameters ([?] = not confirmed on the real data):
@@ -103,11 +108,10 @@ class WatchNPatchReader(DatasetReader):
         max_distance_m: float = MAX_DISTANCE_M,
         verify_images: bool = False,
     ) -> None:
-        super().__init__(root, max_distance_m, verify_images)
+        super().__init__(
+            root, depth_scale_to_m, x_right, strict_labels, max_distance_m, verify_images
+        )
         self.fps = positive("fps", fps)
-        self.depth_scale_to_m = positive("depth_scale_to_m", depth_scale_to_m)
-        self.x_right = boolean("x_right", x_right)
-        self.strict_labels = boolean("strict_labels", strict_labels)
         self._scenes = _scene_list(scenes)
         self._depth_to_colour = KINECT_V2_DEPTH_TO_COLOUR
         self._colour, self._depth = read_cameras(self.root, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH)
@@ -244,11 +248,9 @@ class WatchNPatchReader(DatasetReader):
         kept, raw, missing = kept[good], raw[good], missing[good]
         frames = kept.astype(np.int64) + 1
         colour, depth = self._image_paths(scene, folder, frames, len(chosen), notes)
-        good, bad_images = screen_images(self, colour, depth, frames)
+        good, colour, depth, bad_images = screen_images(self, colour, depth, frames)
         quarantine += bad_images
         kept, raw, missing, frames = kept[good], raw[good], missing[good], frames[good]
-        colour = [p for p, g in zip(colour, good, strict=True) if g]
-        depth = [p for p, g in zip(depth, good, strict=True) if g]
         states = body.states[kept, chosen[kept]]
         invalid = ~np.isin(states, (0, 1, 2))
         notes["bad_tracking_states"] += int(np.count_nonzero(invalid & ~missing))
@@ -257,9 +259,7 @@ class WatchNPatchReader(DatasetReader):
         tracking = np.where(missing | invalid, NOT_TRACKED, states).astype(np.int8)
         notes["missing_joints"] += int(missing.sum())
         labels = self._labels(scene, folder, frames, len(chosen), notes)
-        notes["missing_colour"] += colour.count(None)
-        notes["missing_depth"] += depth.count(None)
-        n_missing = colour.count(None) + depth.count(None)
+        n_missing = count_missing_images(notes, colour, depth)
         quarantine.sort(key=lambda q: q.frame or 0)
         return Sequence(
             dataset=self.name,
@@ -378,7 +378,7 @@ def _choose_bodies(
     return chosen
 
 
-class WatchNPatchWriter:
+class WatchNPatchWriter(DatasetWriter):
     """Writes sequences in the Watch-n-Patch layout (the inverse of :class:`WatchNPatchReader`).
 
     ``write_sequence`` writes images and ``body.mat`` at once and remembers the
@@ -390,6 +390,8 @@ class WatchNPatchWriter:
     millimetres (double). Output is byte-identical on rerun.
     """
 
+    default_colour, default_depth = WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
+
     def __init__(
         self,
         root: Path,
@@ -400,8 +402,7 @@ class WatchNPatchWriter:
         depth_to_colour: np.ndarray = KINECT_V2_DEPTH_TO_COLOUR,
         full_untracked_slots: bool = False,
     ) -> None:
-        self.root = Path(root)
-        self.colour_camera, self.depth_camera = colour_camera, depth_camera
+        super().__init__(root, colour_camera, depth_camera)
         self.x_right = x_right
         self.jpeg_quality = jpeg_quality
         self.depth_to_colour = np.asarray(depth_to_colour, dtype=np.float64)
@@ -421,25 +422,30 @@ class WatchNPatchWriter:
         ``colour_images``: (H, W, 3) uint8 RGB per frame, ``depth_images``: (h, w)
         float32 metres per frame, at the writer's camera sizes; None writes none.
         """
-        frames = np.asarray(sequence.frame_numbers, dtype=np.int64)
-        if len(frames) and (frames[0] < 1 or np.any(np.diff(frames) <= 0)):
-            raise ValueError(f"{scene}/{name}: frame numbers must be >= 1 and strictly increasing")
+        frames = writable_frame_numbers(f"{scene}/{name}", sequence, first=1)
         if sequence.skeleton.shape[1:] != (KINECT_V2.n_joints, 3):
             raise ValueError(f"{scene}/{name}: expected a (T, 25, 3) skeleton")
         base = self.root / scene / name
-        for f, image in zip(
-            frames.tolist(), check_count(colour_images, len(frames), "colour images"), strict=False
-        ):
+
+        def jpeg(f: int, image: np.ndarray) -> bytes:
             self._check_size(image, self.colour_camera, f"{scene}/{name} colour frame {f}")
-            atomic_write_bytes(
-                base / "rgbjpg" / f"{f:04d}.jpg", encode_image(image, ".jpg", self.jpeg_quality)
-            )
-        for f, image in zip(
-            frames.tolist(), check_count(depth_images, len(frames), "depth images"), strict=False
-        ):
+            return encode_image(image, ".jpg", self.jpeg_quality)
+
+        def depth_mat(f: int, image: np.ndarray) -> bytes:
             self._check_size(image, self.depth_camera, f"{scene}/{name} depth frame {f}")
             mm = np.round(np.nan_to_num(np.asarray(image, dtype=np.float64)) * 1000.0)
-            atomic_write_bytes(base / "depth" / f"{f:04d}.mat", mat_bytes({"depth": mm}))
+            return mat_bytes({"depth": mm})
+
+        self.write_images(
+            frames, colour_images, "colour images", lambda f: base / "rgbjpg" / f"{f:04d}.jpg", jpeg
+        )
+        self.write_images(
+            frames,
+            depth_images,
+            "depth images",
+            lambda f: base / "depth" / f"{f:04d}.mat",
+            depth_mat,
+        )
         n_rows = int(frames[-1]) if len(frames) else 0
         atomic_write_bytes(
             base / "body.mat", mat_bytes({"body": self._body(sequence, frames, n_rows)})
@@ -508,6 +514,4 @@ class WatchNPatchWriter:
                 self.root / "data_splits" / f"{scene}_split.mat",
                 mat_bytes({"test_name": cellstr(tests)}),
             )
-        write_cameras(
-            self.root, self.colour_camera, self.depth_camera, WATCHNPATCH_COLOUR, WATCHNPATCH_DEPTH
-        )
+        self.write_cameras()

@@ -9,9 +9,9 @@ from collections.abc import Sequence
 
 import torch
 
+from hmpo.models.baselines.bone_tree import SkeletonTree
 from hmpo.models.baselines.ekf import JointAngleEKF
 from hmpo.models.baselines.extrapolation import constant_velocity, zero_velocity
-from hmpo.models.baselines.kinematics import SkeletonTree
 from hmpo.models.baselines.tuning import TUNED, TunedBaseline, predict_tuned, tune_baseline
 from hmpo.models.config import EKFConfig
 

@@ -4,7 +4,7 @@ The paper's tracking baseline: the tracked joints of the history are filtered
 by an EKF whose motion model is linear in the joint angles, then the state is
 run forward to each horizon.
 
-Model (see :mod:`hmpo.models.baselines.kinematics`):
+Model (see :mod:`hmpo.models.baselines.bone_tree`):
 
 * state ``x = [r, theta, phi, r', theta', phi']``: root position, two direction
   angles per bone and their rates (``6 + 4 * n_bones`` numbers);
@@ -42,13 +42,13 @@ from collections.abc import Sequence
 
 import torch
 
-from hmpo.models.baselines.extrapolation import rate_integral
-from hmpo.models.baselines.kinematics import (
+from hmpo.models.baselines.bone_tree import (
     SkeletonTree,
     bone_basis,
     directions,
     forward_kinematics,
 )
+from hmpo.models.baselines.extrapolation import rate_integral
 from hmpo.models.config import EKFConfig
 from hmpo.models.pose import fill_unseen, last_seen, observed_mask
 

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from hmpo.models.baselines.bone_tree import SkeletonTree
 from hmpo.models.baselines.ekf import JointAngleEKF
 from hmpo.models.baselines.extrapolation import blend_toward, constant_velocity, zero_velocity
-from hmpo.models.baselines.kinematics import SkeletonTree
 from hmpo.models.config import EKFConfig, TuningConfig
 from hmpo.models.losses import joint_valid_mask
 from hmpo.models.metrics import CM, error_distance

@@ -1,4 +1,6 @@
-"""The labelling rules of the paper's section 4.2, on per-joint occlusion states.
+"""The labelling rules of the paper's section 4.2, on per-joint occlusion states (core layer:
+the augmentation writes its labels with them and the closed loop judges its own arm's
+occlusion by the same rules).
 
 "Hidden" means hidden *by the robot* (state OCCLUDED): a joint missing from the tracker or
 outside the image (OUTSIDE) is neither hidden nor counted against the confidence, since
@@ -20,7 +22,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hmpo.manifests.schema import FUTURE_HIDDEN, FUTURE_NONE, FUTURE_VISIBLE, OCCLUDED, VISIBLE
+# Per-joint states, the values of hmpo.renderers.skeleton_occlusion.JointState (repeated here so that
+# reading a manifest never imports the renderer); the manifests' joint_state column.
+VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2
+# future_visibility values: 1 seen, 0 hidden (occluded or outside), -1 no frame at that time.
+FUTURE_VISIBLE, FUTURE_HIDDEN, FUTURE_NONE = 1, 0, -1
 
 
 def hidden_counts(states: np.ndarray) -> np.ndarray:

@@ -1,44 +1,60 @@
-"""The pipeline's one seam to ``renderers/``: per-joint occlusion of skeletons by the robot.
+"""The occlusion probe: per-joint occlusion states of skeletons by the robot, from the renderer.
 
 States come from the renderer's robot depth layer (``RobotRenderer.render_layer``) read by
-``hmpo.renderers.joint_occlusion``; nothing here is a second geometric test. The original frames
-(no robot) go through the same function with an empty layer, so a joint's VISIBLE/OUTSIDE
-decision is the renderer's in both versions.
+:func:`hmpo.renderers.joint_occlusion`; nothing here is a second geometric test. The original
+frames (no robot) go through the same function with an empty layer, so a joint's
+VISIBLE/OUTSIDE decision is the renderer's in both versions. The augmentation labels with it
+(its parameters from the job); the closed loop builds the same probe from a product's
+``info.json`` (:meth:`OcclusionProbe.from_info`).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from hmpo.camera import PinholeCamera
-from hmpo.renderers import RobotLayer, RobotRenderer, joint_occlusion
+from hmpo.occlusion_params import OcclusionParams
+from hmpo.renderers.layer import RobotLayer
+from hmpo.renderers.renderer import RobotRenderer
+from hmpo.renderers.skeleton_occlusion import joint_occlusion
+
+if TYPE_CHECKING:
+    from hmpo.manifests.metadata import ManifestInfo
 
 
 class OcclusionProbe:
     """Per-joint occlusion states of a skeleton sequence for robot configurations.
 
     ``camera`` is the dataset's colour camera (skeletons are in its optical frame); with
-    ``max_width`` the robot is drawn into a proportionally smaller copy of it (cheaper, and
-    accurate to that resolution). ``radius`` (pixels of the drawn image) and ``margin`` (m)
-    are the renderer's occlusion window and depth margin; ``detail`` its mesh detail.
+    ``params.max_width`` the robot is drawn into a proportionally smaller copy of it (cheaper,
+    and accurate to that resolution). ``params.radius`` (pixels of the drawn image) and
+    ``params.margin`` (m) are the renderer's occlusion window and depth margin,
+    ``params.detail`` its mesh detail (default: :class:`~hmpo.occlusion_params.OcclusionParams`);
+    ``camera_stream`` the head-camera origin that stands for the dataset camera.
     """
 
     def __init__(
         self,
         camera: PinholeCamera,
-        radius: int = 2,
-        margin: float = 0.05,
-        max_width: int | None = None,
+        params: OcclusionParams | None = None,
         camera_stream: str = "link",
-        detail: str = "fine",
     ) -> None:
-        if max_width is not None and camera.width > max_width:
-            camera = camera.scaled(max_width / camera.width)
+        params = params if params is not None else OcclusionParams()
+        if params.max_width is not None and camera.width > params.max_width:
+            camera = camera.scaled(params.max_width / camera.width)
         self.camera = camera
-        self.radius = int(radius)
-        self.margin = float(margin)
-        self.renderer = RobotRenderer(detail=detail, camera_stream=camera_stream)
+        self.radius = int(params.radius)
+        self.margin = float(params.margin)
+        self.renderer = RobotRenderer(detail=params.detail, camera_stream=camera_stream)
         self._empty: RobotLayer | None = None
+
+    @classmethod
+    def from_info(cls, info: ManifestInfo) -> OcclusionProbe:
+        """The probe a product's occlusion stage labelled with: its colour camera, camera
+        stream and occlusion parameters, as its ``info.json`` records them."""
+        return cls(info.camera.colour, info.occlusion, info.robot.camera_stream)
 
     def augmented(self, q: np.ndarray, skeleton: np.ndarray) -> np.ndarray:
         """(T, J) int8 states with the robot at ``q`` (T, 10) over skeletons (T, J, 3)."""

@@ -1,6 +1,7 @@
 """A synthetic dataset with exactly the sample contract of ``hmpo.loaders.dataset.OcclusionDataset``.
 
-For tests, benchmarks and ``--synthetic`` smoke runs without rendered data: a
+For tests, benchmarks and smoke runs without rendered data (the ``synthetic:N`` source of
+``hmpo train`` / ``hmpo eval``, :func:`hmpo.models.data.make_dataset`): a
 5-joint stick figure translating at a constant velocity in front of the
 camera, seen as a Gaussian blob in the colour and depth crops; augmented
 samples have a rectangular "robot" in the occlusion images and hide the
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from hmpo.models.config import HORIZONS
+from hmpo.manifests.schema import FUTURE_OFFSETS_S
 from hmpo.skeletons import JointSet
 
 SYNTHETIC_JOINTS = JointSet(
@@ -27,7 +28,8 @@ SYNTHETIC_JOINTS = JointSet(
     hand_joints=(3, 4),
     kinect_v1_names=("HipCenter", "ShoulderCenter", "Head", "HandLeft", "HandRight"),
 )
-_TEMPLATE = np.array(
+# (5, 3) the figure's joints around its centre (m, camera optical frame: y down).
+STICK_FIGURE = np.array(
     [[0.0, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, -0.75, 0.0], [-0.35, -0.3, 0.0], [0.35, -0.3, 0.0]]
 )
 CLASSES = ["left", "right", "still", "occluded"]
@@ -49,7 +51,7 @@ class SyntheticOcclusionDataset(Dataset):
             "skeleton",
         ),
         history: int = 4,
-        horizons: Sequence[float] = HORIZONS,
+        horizons: Sequence[float] = FUTURE_OFFSETS_S,
         crop: int = 32,
         seed: int = 0,
         fps: float = 5.0,
@@ -90,7 +92,7 @@ class SyntheticOcclusionDataset(Dataset):
 
     def _pose(self, i: int, t: np.ndarray) -> np.ndarray:
         """(T, J, 3) camera-frame joints at times ``t`` (s) from the current frame."""
-        return self._centre[i] + self._velocity[i] * t[:, None, None] + _TEMPLATE
+        return self._centre[i] + self._velocity[i] * t[:, None, None] + STICK_FIGURE
 
     def _image(self, pose: np.ndarray, value: np.ndarray) -> np.ndarray:
         s = self.crop

@@ -1,7 +1,8 @@
 """The per-dataset table of hand actions and whole-body actions (a JSON data file).
 
-Default: ``pipeline/data/action_kinds.json``; ``--action-table PATH`` (or
-``ActionKinds.load(path)``) swaps in another file with the same layout.
+Default: ``hmpo/action_kinds.json``; ``--action-table PATH`` (or
+``ActionKinds.load(path)``) swaps in another file with the same layout. A product records the
+table it was made with in its ``info.json`` (``action_kinds``; :meth:`ActionKinds.from_dict`).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-DEFAULT_TABLE = Path(__file__).with_name("data") / "action_kinds.json"
+DEFAULT_TABLE = Path(__file__).with_name("action_kinds.json")
 KINDS = ("hand", "whole_body")
 
 
@@ -44,6 +45,14 @@ class ActionKinds:
             "unlabelled": self.unlabelled,
             "occluded_label": self.occluded_label,
         }
+
+    @classmethod
+    def from_dict(cls, dataset: str, data: dict) -> ActionKinds:
+        """The inverse of :meth:`to_dict`."""
+        return cls(
+            dataset, tuple(data["whole_body"]), tuple(data["hand"]), data["other"],
+            data["unlabelled"], data["occluded_label"],
+        )  # fmt: skip
 
     @classmethod
     def load(cls, dataset: str, path: str | os.PathLike | None = None) -> ActionKinds:

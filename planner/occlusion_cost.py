@@ -23,7 +23,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .geometry import WORK_SIZE, point_segment_distance, segment_box_distance, segment_near_box
+from .geometry import (
+    WORK_SIZE,
+    bounding_radii,
+    point_segment_distance,
+    segment_box_distance,
+    segment_near_box,
+)
 
 
 @njit(cache=True)
@@ -50,9 +56,7 @@ def _occlusion_kernel(
     x = np.empty(3)
     n = np.empty(3)
     work = np.empty(WORK_SIZE)
-    rb = np.empty(B)
-    for b in range(B):
-        rb[b] = np.sqrt(half[b, 0] ** 2 + half[b, 1] ** 2 + half[b, 2] ** 2)
+    rb = bounding_radii(half)
     total = 0.0
     reach = margin + width
     for s in range(S):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hmpo.closedloop.configs import BY_NAME
-from hmpo.command import key_value
+from hmpo.command import add_set_option
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,10 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="hmpo eval's results.json on the same manifests and config: reuse the tuned "
         "baselines it chose (entries that do not match are tuned here)",
     )  # fmt: skip
-    p.add_argument(
-        "--set", dest="overrides", action="append", type=key_value, default=[],
-        metavar="KEY=VALUE", help="override a predictor config field, e.g. train.epochs=2",
-    )  # fmt: skip
+    add_set_option(p, "predictor config override, e.g. train.epochs=2")
     return p
 
 
@@ -67,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         args.train_root,
         **({"cache_dir": args.cache_dir} if args.cache_dir else {}),
         device=args.device,
-        overrides=dict(args.overrides),
+        overrides=dict(args.set),
         workers=args.workers,
         tuned_from=args.tuned_from,
     )

@@ -3,7 +3,7 @@
 Nothing here is a second copy of the Fetch: :class:`ArmModel` reads every joint origin, axis,
 limit and collision box from the :class:`hmpo.robot.FetchRobot` it is given (through
 ``robot.description`` for the joint origins/axes) and only re-lays them as flat arrays for a
-numba kernel. ``tests/test_planner_kinematics.py`` checks it against ``robot.fk``.
+numba kernel. ``tests/test_planner_arm_model.py`` checks it against ``robot.fk``.
 
 The planner moves a subset of the joint vector (the 7 arm joints by default); the others
 (torso, head) are held at the values of a reference configuration, so the head camera and the

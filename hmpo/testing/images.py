@@ -1,4 +1,4 @@
-"""Synthetic dataset frames for tests and benchmarks: a textured colour image, smooth depth."""
+"""Camera images for compositing tests and benchmarks: a textured colour image, smooth depth."""
 
 from __future__ import annotations
 

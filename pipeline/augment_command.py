@@ -4,6 +4,7 @@ Examples::
 
     hmpo augment --dataset demo --root data/demo --workers 2
     hmpo augment --dataset watchnpatch --root /data/wnp --out data/manifests/wnp --executor ray
+    hmpo augment --dataset utkinect --root /data/utk --set reader.strict_labels=true
 
 Exit status: 0 when every unit succeeded, 1 when some failed (the report lists them; the
 product holds the others), 2 for bad arguments, an unusable dataset, an output folder that
@@ -20,13 +21,14 @@ import os
 import sys
 from dataclasses import replace
 
-from hmpo.command import Interrupted, key_value, stop_on_signals
+from hmpo.command import READER_KEYS, Interrupted, add_set_option, stop_on_signals
 from hmpo.loaders import DatasetFormatError, reader_names
+from hmpo.occlusion_params import OcclusionParams
 from hmpo.pipeline.executors import EXECUTORS
 from hmpo.pipeline.motion import MotionParams
 from hmpo.pipeline.registry import STAGE_ORDER
 from hmpo.pipeline.runner import JobLocked, run_job
-from hmpo.pipeline.spec import JobSpec, OcclusionParams
+from hmpo.pipeline.spec import JobSpec
 from hmpo.pipeline.summary import format_report
 
 
@@ -49,8 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action-table", default=None, help="JSON table of hand/whole-body actions")
     p.add_argument("--occlusion-width", type=int, default=None,
                    help="render occlusion in a camera at most this wide (default: full size)")  # fmt: skip
-    p.add_argument("--reader-param", action="append", type=key_value, default=[],
-                   metavar="KEY=VALUE", help="reader parameter (JSON value), repeatable")  # fmt: skip
+    add_set_option(p, "reader parameter, e.g. reader.x_right=false", prefix=READER_KEYS,
+                   renamed=("--reader-param",))  # fmt: skip
     p.add_argument("--verify-images", action="store_true",
                    help="decode every image fully at the index stage (default: header checks)")  # fmt: skip
     p.add_argument("--sequences", nargs="+", default=None, help="only these sequences")
@@ -64,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _reader_params(args: argparse.Namespace) -> dict:
     # --verify-images is the reader parameter verify_images=true, spelt as a flag.
-    params = dict(args.reader_param)
+    params = dict(args.set)
     if args.verify_images:
         params["verify_images"] = True
     return params

@@ -10,7 +10,7 @@ from hmpo.planner.geometry import rotation_about
 
 @pytest.fixture(scope="module")
 def model():
-    from hmpo.planner.kinematics import ArmModel
+    from hmpo.planner.arm_model import ArmModel
     from hmpo.robot import load_fetch
 
     return ArmModel(load_fetch())

@@ -1,7 +1,8 @@
-"""Builders of small datasets in the true on-disk layouts, for the loader tests and benchmark.
+"""Small raw datasets in the true on-disk layouts (UTKinect, Watch-n-Patch, Occlusion MoCap),
+for the loader and fault tests and ``bench/bench_faults.py``.
 
-Everything is written through the format writers, plus helpers that reproduce
-the quirks of the real files as text.
+Everything is written through the format writers (``hmpo.loaders.formats.*Writer``), plus
+helpers that reproduce the quirks of the real files as text.
 """
 
 from __future__ import annotations
