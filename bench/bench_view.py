@@ -85,8 +85,10 @@ def _colours(png: bytes) -> int:
 
 
 def _alike(a: bytes, b: bytes) -> bool:
-    # The latency readout in the top bar changes every second; the views are what matter.
-    return float(np.abs(_decode(a)[40:].astype(int) - _decode(b)[40:]).mean()) < 0.5
+    # The latency readout in the top bar changes every second; the views are what matter,
+    # and a few pixels (a cursor, an animated control) may differ.
+    changed = np.abs(_decode(a)[40:].astype(int) - _decode(b)[40:]).max(axis=-1) > 8
+    return float(changed.mean()) < 0.005
 
 
 async def _capture(debug_port: int, url: str, deadline: float) -> tuple[bytes, int]:

@@ -29,8 +29,12 @@ from hmpo.testing.datasets import build_utkinect
 from hmpo.viewer import cli as view_cli
 from hmpo.viewer.rerun_sdk import INSTALL_HINT
 
-rerun = pytest.importorskip("rerun", reason="the viz extra (rerun-sdk) is not installed")
-from rerun.chunk import RrdReader  # noqa: E402
+try:
+    import rerun  # noqa: F401
+except ImportError:
+    rerun = None
+# Every test but the one of the missing SDK reads recordings back with the SDK.
+needs_rerun = pytest.mark.skipif(rerun is None, reason="the viz extra (rerun-sdk) is missing")
 
 NAMES = ("s01_e01", "s01_e02")
 
@@ -45,6 +49,8 @@ def product(tmp_path_factory):
 
 def read_rrd(path: Path) -> dict[str, dict[str, list]]:
     """Entity path -> column -> values over every row of every chunk (static rows first)."""
+    from rerun.chunk import RrdReader
+
     out: dict[str, dict[str, list]] = {}
     chunks = sorted(RrdReader(path).stream().to_chunks(), key=lambda c: not c.is_static)
     for chunk in chunks:
@@ -58,6 +64,7 @@ def by_frame(columns: dict[str, list], name: str) -> dict[int, object]:
     return dict(zip(columns["frame"], columns[name], strict=True))
 
 
+@needs_rerun
 def test_a_sequence_reads_back_as_the_manifest(product, tmp_path, capsys):
     rrd = tmp_path / "view.rrd"
     args = [str(product), "--sequence", "s01_e02", "--frames", "2:10", "--out", str(rrd)]
@@ -110,6 +117,7 @@ def test_a_sequence_reads_back_as_the_manifest(product, tmp_path, capsys):
     assert len(context) == len(links) + 1
 
 
+@needs_rerun
 def test_the_pinhole_projects_the_skeleton_onto_the_keypoints(product, tmp_path):
     rrd = tmp_path / "one.rrd"
     assert view_cli.main([str(product), "--frames", "3:4", "--out", str(rrd)]) == 0
@@ -128,6 +136,7 @@ def test_the_pinhole_projects_the_skeleton_onto_the_keypoints(product, tmp_path)
     np.testing.assert_allclose(uv[:, :2] / uv[:, 2:], pixels, atol=1e-3)
 
 
+@needs_rerun
 def test_bad_arguments_are_one_line(product, tmp_path, capsys):
     out = str(tmp_path / "x.rrd")
     assert view_cli.main([str(product), "--sequence", "nope", "--out", out]) == 2
@@ -174,6 +183,7 @@ def synthetic_trace(task: int = 3) -> TaskTrace:
     )  # fmt: skip
 
 
+@needs_rerun
 def test_a_closed_loop_task_reads_back_as_its_trace(tmp_path, capsys):
     written = synthetic_trace()
     write_task_trace(tmp_path, written)
@@ -216,6 +226,7 @@ def test_a_closed_loop_task_reads_back_as_its_trace(tmp_path, capsys):
     assert keypoints[:3] == [KINECT_V1.n_joints, KINECT_V1.n_joints - 1, KINECT_V1.n_joints]
 
 
+@needs_rerun
 def test_a_task_or_configuration_the_run_lacks_is_named(tmp_path, capsys):
     write_task_trace(tmp_path, synthetic_trace())
     args = ["--plan-eval", str(tmp_path), "--out", str(tmp_path / "x.rrd")]
@@ -226,6 +237,7 @@ def test_a_task_or_configuration_the_run_lacks_is_named(tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------- web viewer
+@needs_rerun
 def test_serve_prints_the_web_viewers_url_on_localhost(product, monkeypatch, capsys):
     """The page at the printed URL is Rerun's web viewer; Ctrl-C (here, the first wait of
     the serving loop) ends the command normally."""

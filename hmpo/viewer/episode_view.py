@@ -97,7 +97,8 @@ def _log_scene(rr: ModuleType, rec, trace: TaskTrace) -> None:
     )  # fmt: skip
     last = max(float(e.frame_times[-1]) for e in trace.episodes.values() if len(e.frame_times))
     for t, joints in zip(trace.truth_times, trace.truth, strict=True):
-        if 0.0 <= t <= last + 1e-9:  # the frames during the task, not the history before it
+        # The frames during the task (as the metrics take them), not the history before it.
+        if -1e-9 <= t <= last + 1e-9:
             set_time(rec, t)
             skeleton_3d(rr, rec, "world/person", joints, None, trace.bones)
 
