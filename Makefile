@@ -27,8 +27,8 @@ VIEW_ARGS ?=
 # The demo's pretrained image encoders (make pretrain): their own sequences (another seed).
 PRETRAIN_ROOT ?= data/demo_pretrain
 PRETRAIN_MANIFESTS ?= data/manifests/demo_pretrain
-PRETRAIN_SEQUENCES ?= 6
-PRETRAIN_EPOCHS ?= 6
+PRETRAIN_SEQUENCES ?= 12
+PRETRAIN_EPOCHS ?= 10
 PRETRAIN_OUT ?= models/weights/demo_encoders.pt
 
 PY := $(VENV)/bin/python
@@ -79,7 +79,7 @@ demo-data: venv
 demo: venv
 	$(HMPO) demo --root $(DEMO_ROOT) --workers $(WORKERS)
 
-# Reproduces models/weights/demo_encoders.pt from scratch (about 16 min on 2 cores): a
+# Reproduces models/weights/demo_encoders.pt from scratch (about 35 min on 2 cores): a
 # pretraining demo dataset from seed 1, augmented, then one encoder per image channel trained
 # on proxy tasks. The evaluated demo (seed 0) shares no sequence with it; hmpo eval checks.
 pretrain: venv
