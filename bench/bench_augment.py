@@ -19,7 +19,10 @@ temporary folder; ``dataset_source`` says which. Then:
   against the same manifest bytes per frame (manifests do not grow with the image size).
 
 Throughput depends on the machine's load; both runs are on the same machine, one after
-the other.
+the other. ``load_average`` is the host's 1/5/15-minute load when the runs start and end;
+``cpu_seconds_{1_worker,2_workers}`` is the CPU time of each run, its pool workers included
+(less sensitive than wall time to other work on a shared host), and ``stage_seconds_*`` the
+wall time of each stage.
 
 Run as a script to print the table and write ``runs/bench/augment.json``::
 
@@ -28,6 +31,7 @@ Run as a script to print the table and write ``runs/bench/augment.json``::
 
 from __future__ import annotations
 
+import resource
 import sys
 import tempfile
 import time
@@ -41,6 +45,7 @@ if __name__ == "__main__":
 import cv2  # noqa: E402
 import pyarrow as pa  # noqa: E402
 
+from bench.run import load_average  # noqa: E402
 from hmpo.loaders import get_reader  # noqa: E402
 from hmpo.manifests import INFO_FILE, ManifestInfo, read_manifest, table_bytes  # noqa: E402
 from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
@@ -115,29 +120,42 @@ def _native_png(tmp: Path, png_frames: int) -> tuple[float, str]:
     return colour + depth, f"{camera.width}x{camera.height}"
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the job's pool workers: the
+    pool is shut down, hence joined, before ``run_job`` returns)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def run(png_frames: int = 60, workers: tuple[int, ...] = (1, 2)) -> dict:
     """Benchmark figures (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="hmpo-bench-augment-") as tmp_name:
         tmp = Path(tmp_name)
         root, source = _dataset(tmp)
         figures: dict = {"dataset_source": source}
+        load_start = load_average()
         hashes = []
         for n in workers:
             out = tmp / f"manifests_{n}"
             spec = JobSpec("demo", str(root), str(out), force=True)
+            cpu = _cpu_seconds()
             tic = time.perf_counter()
             job = run_job(spec, executor="local", workers=n)
             seconds = time.perf_counter() - tic
+            cpu = _cpu_seconds() - cpu
             if not job.ok:
                 raise RuntimeError(f"augment failed: {job.report['failures']}")
             frames = job.report["counts"]["frames"]
             key = f"{n}_worker" if n == 1 else f"{n}_workers"
             figures[f"frames_per_s_{key}"] = frames / seconds
             figures[f"seconds_{key}"] = seconds
+            figures[f"cpu_seconds_{key}"] = cpu
             figures[f"stage_seconds_{key}"] = {
                 s: v["seconds"] for s, v in job.report["stages"].items()
             }
             hashes.append(product_digests(out, ignore_code=True))
+        figures["load_average"] = {"start": load_start, "end": load_average()}
         figures["deterministic_across_workers"] = all(h == hashes[0] for h in hashes)
         counts = job.report["counts"]
         product, augmentation, frames = _manifest_bytes(out)

@@ -18,7 +18,12 @@ pass close to the gripper's straight-line path.
   is executed over the same duration and checked like the others.
 
 Latency is measured with the process pinned to one core (``os.sched_setaffinity``) and BLAS
-limited to one thread.
+limited to one thread; ``load_average`` is the host's 1/5/15-minute load when the scenes start
+and end. ``failed_scenes_detail`` says for every failed scene what failed (static or human
+collision, goal error, limits) and whether the same planner fed the true future succeeded
+there (if it did, the prediction was what went wrong). ``seed`` draws another set of scenes
+(placements, furniture, tasks, demo windows) from the same demo recordings; a set other than
+the default one is written to ``planner_seed<seed>.json``, without plots.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from bench.run import load_average  # noqa: E402
 from hmpo.atomic import atomic_write_text  # noqa: E402
 
 OUT_DIR = Path("runs/bench")
@@ -42,10 +48,10 @@ N_SCENES = 100
 SEED = 0
 
 
-def _walker(index: int):
+def _walker(index: int, seed: int = SEED):
     from hmpo.testing.walking import synthetic_walker
 
-    rng = np.random.default_rng([SEED, index, 7])
+    rng = np.random.default_rng([seed, index, 7])
     length = rng.uniform(1.5, 3.0)
     return synthetic_walker(
         seconds=12.0,
@@ -56,11 +62,12 @@ def _walker(index: int):
     )
 
 
-def _demo_windows(root: Path, seconds: float = 12.0):
+def _demo_windows(root: Path, seconds: float = 12.0, seed: int = SEED):
     """Skeleton windows (camera frame) from the embedded demo dataset, built once at ``root``.
 
     Returns a callable ``index -> (joints, timestamps, frame)`` or None when the demo builder
-    is unavailable (then the synthetic walker stands in).
+    is unavailable (then the synthetic walker stands in). The recordings are always the
+    ``SEED`` build; ``seed`` picks the windows.
     """
     try:
         from hmpo.demo.build import build_demo_dataset
@@ -72,7 +79,7 @@ def _demo_windows(root: Path, seconds: float = 12.0):
     seqs = [reader.read_sequence(n) for n in reader.sequence_names()]
 
     def window(index: int):
-        rng = np.random.default_rng([SEED, index, 11])
+        rng = np.random.default_rng([seed, index, 11])
         seq = seqs[index % len(seqs)]
         t = np.asarray(seq.timestamps, dtype=np.float64)
         start = rng.uniform(t[0], max(t[0], t[-1] - seconds))
@@ -154,6 +161,7 @@ def run(
     plots: bool = True,
     human: str = "demo",
     gap: tuple[float, float] = (0.4, 0.8),
+    seed: int = SEED,
 ) -> dict:
     """Run the benchmark and return its figures (see the module docstring).
 
@@ -161,7 +169,7 @@ def run(
     camera frame, built once into runs/bench/demo_data; falls back to the walker if the demo
     builder is missing) or ``"walker"`` (hmpo.testing.walking.synthetic_walker). ``gap``: range of
     the horizontal distance (m) between the person's pelvis and the straight-line gripper
-    point at the moment they pass it (``SceneParams.human_gap``).
+    point at the moment they pass it (``SceneParams.human_gap``). ``seed``: which set of scenes.
     """
     from hmpo.planner.arm_model import ArmModel
     from hmpo.planner.checks import check_trajectory
@@ -188,16 +196,17 @@ def run(
     model = ArmModel(robot)
     cfg, base_cfg = PlannerConfig(), PlannerConfig.baseline()
     params = SceneParams(second_table_prob=1.0, human_gap=tuple(gap))
-    demo = _demo_windows(OUT_DIR / "demo_data") if human == "demo" else None
+    demo = _demo_windows(OUT_DIR / "demo_data", seed=seed) if human == "demo" else None
     rows = []
     scenes = []
+    load_start = load_average()
     tic_all = time.perf_counter()
     for i in range(n_scenes):
         if demo is not None:
             joints, ts, frame = demo(i)
         else:
-            (joints, ts), frame = _walker(i), "base"
-        scene = make_scene(SEED, i, model, joints, ts, frame=frame, params=params)
+            (joints, ts), frame = _walker(i, seed), "base"
+        scene = make_scene(seed, i, model, joints, ts, frame=frame, params=params)
         scenes.append(scene)
         ep = run_episode(scene, model, cfg)
         eb = run_episode(scene, model, base_cfg)
@@ -256,10 +265,20 @@ def run(
                 "peer_ms": peer_ms,
                 "check_samples": ep.check.n_samples,
                 "uncertified": ep.check.uncertified_intervals,
+                "failure": {
+                    "scene": i,
+                    "static_collision": ep.check.static_collision,
+                    "human_collision": ep.check.human_collision,
+                    "goal_error_m": ep.goal_error_m,
+                    "limits_ok": ep.check.limits_ok,
+                    "min_human_distance_m": ep.check.min_human_distance,
+                    "true_future_success": eo.success,
+                },
                 "episode": ep,
             }
         )
     wall = time.perf_counter() - tic_all
+    load_end = load_average()
     lat = np.concatenate([r["replan_ms"] for r in rows])
     figures = {
         "n_scenes": n_scenes,
@@ -286,6 +305,7 @@ def run(
         "visible_share_mean_baseline": float(np.mean([r["visible_baseline"] for r in rows])),
         "uncertified_intervals": int(sum(r["uncertified"] for r in rows)),
         "failed_scenes": [i for i, r in enumerate(rows) if not r["success"]],
+        "failed_scenes_detail": [r["failure"] for r in rows if not r["success"]],
         "failed_scenes_baseline": [i for i, r in enumerate(rows) if not r["success_baseline"]],
         "check_samples_median": float(np.median([r["check_samples"] for r in rows])),
         "peer": {
@@ -317,16 +337,19 @@ def run(
             "predictor": "constant velocity (HumanMotion.constant_velocity_prediction)",
             "cores": 1,
             "human_gap_m": list(gap),
+            "seed": seed,
         },
         "bench_wall_s": wall,
+        "load_average": {"start": load_start, "end": load_end},
     }
     if affinity is not None:
         os.sched_setaffinity(0, affinity)
-    if plots:
+    if plots and seed == SEED:
         figures["plots"] = _plots(model, scenes, rows, cfg, base_cfg, occlusion_scene, run_episode)
     for r in rows:
         r.pop("episode")
-    atomic_write_text(OUT_DIR / "planner.json", json.dumps(figures, indent=2))
+    name = "planner.json" if seed == SEED else f"planner_seed{seed}.json"
+    atomic_write_text(OUT_DIR / name, json.dumps(figures, indent=2))
     return figures
 
 
@@ -389,6 +412,7 @@ if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else N_SCENES
     human = sys.argv[2] if len(sys.argv) > 2 else "demo"
     gap = tuple(float(v) for v in sys.argv[3].split(",")) if len(sys.argv) > 3 else (0.4, 0.8)
-    result = run(n, human=human, gap=gap)
+    seed = int(sys.argv[4]) if len(sys.argv) > 4 else SEED
+    result = run(n, human=human, gap=gap, seed=seed)
     print(format_table(result))
     print(json.dumps({k: v for k, v in result.items() if k != "plots"}, indent=2))

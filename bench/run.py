@@ -53,6 +53,11 @@ def _environment() -> dict:
     }
 
 
+def load_average() -> list[float]:
+    """The host's 1/5/15-minute load average, for a bench to state what it ran under."""
+    return [round(x, 2) for x in os.getloadavg()]
+
+
 def format_table(group: str, figures: dict) -> str:
     rows = [(k, v) for k, v in figures.items() if k != "environment"]
     width = max(len(k) for k, _ in rows) if rows else 10

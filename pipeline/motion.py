@@ -217,10 +217,12 @@ class _TaskStream:
             task[idx] = k
             for i in idx:
                 kinds[i] = move.kind
-            if len(idx):
-                states = self.probe.augmented(self._full(q_frames[idx]), self.skeleton[idx])
-                occluded_frames += int((states == OCCLUDED).any(axis=1).sum())
-                covered += len(idx)
+            # The hold's frames first: the probe still holds the layer _occludes drew there.
+            for part in (idx[~moving], idx[moving]):
+                if len(part):
+                    states = self.probe.augmented(self._full(q_frames[part]), self.skeleton[part])
+                    occluded_frames += int((states == OCCLUDED).any(axis=1).sum())
+            covered += len(idx)
             q, t, k = move.q_goal, move.t_done, k + 1
         return SequenceMotion(
             self._full(q_frames), task, kinds, self._summary(k, kinds, occluded_frames)
@@ -267,12 +269,8 @@ class _TaskStream:
             if goal is None:
                 continue
             move = self._move(q, goal, t, hold_s, kind)
-            if move is None:
-                continue
-            if self._occludes(move) != (kind == "occluding"):
-                self.rejected[f"{kind}_goal_wrong_view"] += 1
-                continue
-            return move
+            if move is not None:
+                return move
         return None
 
     def _goal_config(self, q: np.ndarray, target: np.ndarray) -> np.ndarray | None:
@@ -336,6 +334,14 @@ class _TaskStream:
         if not check.collision_free:
             self.rejected[f"{kind}_hold_not_certified"] += 1
             return None
+        # What the camera sees depends on the goal and the hold's frames only: a goal of the
+        # wrong view is dropped before its move is optimised (most of a task's cost).
+        wrong_view = kind in ("occluding", "clear") and (
+            self._occludes(goal, t_arrive, t_arrive + hold_s, kind) != (kind == "occluding")
+        )
+        if wrong_view:
+            self.rejected[f"{kind}_goal_wrong_view"] += 1
+            return None
         if not moving:
             return _Move(resting, t, t, t + hold_s, goal, kind)
         trajectory = planning.plan_move(self.planner, self.human, q, goal, t, t_arrive)
@@ -347,14 +353,15 @@ class _TaskStream:
             return None
         return _Move(trajectory, t, t_arrive, t_arrive + hold_s, goal, kind)
 
-    def _occludes(self, move: _Move) -> bool:
-        """Whether the arm hides a joint in most frames of the hold (renderer, small camera)."""
+    def _occludes(self, q_goal: np.ndarray, t_arrive: float, t_done: float, kind: str) -> bool:
+        """Whether the arm at ``q_goal`` hides a joint in most frames of the hold (``kind``
+        occluding) or in any (clear), by the renderer with the small camera."""
         ts = self.ts
-        idx = np.flatnonzero((ts >= move.t_arrive) & (ts < move.t_done))
+        idx = np.flatnonzero((ts >= t_arrive) & (ts < t_done))
         if not len(idx):
-            idx = np.array([int(np.clip(np.searchsorted(ts, move.t_arrive), 0, len(ts) - 1))])
-        q = self._full(np.repeat(move.q_goal[None], len(idx), axis=0))
+            idx = np.array([int(np.clip(np.searchsorted(ts, t_arrive), 0, len(ts) - 1))])
+        q = self._full(np.repeat(q_goal[None], len(idx), axis=0))
         hidden = (self.probe.augmented(q, self.skeleton[idx]) == OCCLUDED).any(axis=1)
-        if move.kind == "occluding":
+        if kind == "occluding":
             return bool(hidden.mean() >= 0.5)
         return bool(hidden.any())

@@ -16,15 +16,15 @@ from functools import lru_cache
 import numpy as np
 
 from hmpo.planner.arm_model import ArmModel
-from hmpo.planner.checks import CheckResult, check_trajectory
+from hmpo.planner.checks import CheckResult, check_trajectory, sample_distances
 from hmpo.planner.config import PlannerConfig
-from hmpo.planner.geometry import Boxes, box_box
+from hmpo.planner.geometry import Boxes
 from hmpo.planner.human import HumanMotion, HumanPrediction
 from hmpo.planner.optimizer import Planner
 from hmpo.planner.scenes import Scene, make_scene
 from hmpo.planner.trajectory import Trajectory
 from hmpo.robot import load_fetch
-from hmpo.robot.ik import solve_arm_ik
+from hmpo.robot.ik import beyond_reach, solve_arm_ik
 
 __all__ = [
     "ArmModel",
@@ -117,19 +117,16 @@ def config_clear(
     model: ArmModel, q_plan: np.ndarray, reference: np.ndarray, obstacles: Boxes, margin: float
 ) -> bool:
     """Whether the arm at ``q_plan`` keeps ``margin`` from every box and clear of its body."""
-    poses = model.box_poses(np.asarray(q_plan)[None], reference)
-    bc, bR, bh = model.body_boxes(reference)
-    body_allowed = model.body_allowed
-    for b in range(len(model.box_half)):
-        c, R, h = poses.centers[0, b], poses.rotations[0, b], model.box_half[b]
-        for o in range(len(obstacles)):
-            oc, oR, oh = obstacles.centers[o], obstacles.rotations[o], obstacles.half_extents[o]
-            if box_box(c, R, h, oc, oR, oh + margin)[0] > 0:
-                return False
-        for o in range(len(bh)):
-            if body_allowed[b, o] and box_box(c, R, h, bc[o], bR[o], bh[o])[0] > 0:
-                return False
-    return True
+    body = Boxes(*model.body_boxes(reference))
+    boxes = obstacles.inflated(margin).concat(body)
+    allowed = np.ones((len(model.box_half), len(boxes)), dtype=np.bool_)
+    allowed[:, len(obstacles) :] = model.body_allowed
+    # The checks' kernel: one compiled pass over the pairs instead of a Python call per pair;
+    # its lower bound is minus the largest box-box overlap, so >= 0 means none overlaps.
+    static, _ = sample_distances(
+        model, reference, np.asarray(q_plan)[None], boxes, allowed, None, None, 0.0
+    )
+    return bool(static[0] >= 0)
 
 
 def solve_gripper_ik(
@@ -137,6 +134,8 @@ def solve_gripper_ik(
 ) -> np.ndarray | None:
     """Arm joints putting the gripper at ``target`` (base_link), inside the limits, or None."""
     q_init = model.full(q_plan, reference)[0]
+    if beyond_reach(model.robot, q_init, target):
+        return None  # what the IK would end with, after all its iterations
     result = solve_arm_ik(model.robot, q_init, target, n_seeds=4, seed=int(seed))
     if not result.converged:
         return None

@@ -50,6 +50,14 @@ class PlannerConfig:
     solver: str = "lbfgs"
     max_evals_initial: int = 150
     max_evals_replan: int = 8
+    # A warm-started plan still in collision after its budget (the newest prediction moved the
+    # person into the plan's path, and eight evaluations are about three L-BFGS steps there)
+    # continues for up to this many more evaluations; 0 turns that off. "In collision": its
+    # static + human terms exceed a penetration of the whole safety margin held for one
+    # waypoint segment (safety_margin^2 / n_segments), i.e. by the planner's own model the
+    # arm would touch the real obstacle. About one replan in ten qualifies and the rest keep
+    # the small budget (planner bench, seed 0: median latency +5 %, p95 +15 %).
+    max_evals_rescue: int = 8
     max_step: float = 0.25
     # A cold-start plan whose collision terms stay above this tries detour initialisations.
     restart_threshold: float = 1e-7

@@ -276,8 +276,9 @@ class Planner:
     ) -> PlanResult:
         """Optimise a trajectory from (q_start, v_start) at t_start to q_goal at rest at t_end.
 
-        ``init`` warm-starts (resampled at the new waypoint times). Without it (a cold start)
-        the straight line is optimised first; if that ends in collision, detours through
+        ``init`` warm-starts (resampled at the new waypoint times); a warm start that ends in
+        collision continues for ``config.max_evals_rescue`` more evaluations. Without it (a
+        cold start) the straight line is optimised first; if that ends in collision, detours through
         raised / lowered / swung mid-points are optimised too and the cheapest plan wins
         (the straight line through a table is a local minimum no gradient step leaves).
         """
@@ -294,6 +295,15 @@ class Planner:
         budget = cfg.max_evals_initial if max_evals is None else max_evals
         if init is not None:
             best = self._solve(obj, init.at(knots[1:n])[0], budget)
+            terms = best[2]
+            if (
+                cfg.max_evals_rescue > 0
+                and terms["static"] + terms["human"] > cfg.safety_margin**2 / n
+            ):
+                # The same objective (capsules padded for the warm start's motion, as in the
+                # first run): L-BFGS never increases it, so the continuation is kept as it ends.
+                more = self._solve(obj, best[0], cfg.max_evals_rescue, pad=False)
+                best = more[:4] + (best[4] + more[4], best[5] + more[5], more[6])
         else:
             line = straight_line(q_start, q_goal, knots)[1:n]
             best = self._solve(obj, line, budget)
@@ -320,14 +330,19 @@ class Planner:
             info={"message": message, "n_segments": n},
         )
 
-    def _solve(self, obj: Objective, x0: np.ndarray, budget: int):
-        """Minimise ``obj`` from waypoints x0 (n-1, M); (x, value, terms, a, its, evals, msg)."""
+    def _solve(self, obj: Objective, x0: np.ndarray, budget: int, pad: bool = True):
+        """Minimise ``obj`` from waypoints x0 (n-1, M); (x, value, terms, a, its, evals, msg).
+
+        ``pad``: first grow the capsules for the robot's motion along x0 (off to continue a
+        previous run on the same objective).
+        """
         cfg = self.config
         n = obj.basis.n
         lo = np.tile(obj.lower, n - 1)
         hi = np.tile(obj.upper, n - 1)
         x0 = np.clip(np.asarray(x0, dtype=np.float64).ravel(), lo, hi)
-        obj.pad_for_robot_motion(obj.trajectory(x0))
+        if pad:
+            obj.pad_for_robot_motion(obj.trajectory(x0))
         if cfg.solver == "scipy":
             res = minimize(
                 obj.evaluate, x0, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),

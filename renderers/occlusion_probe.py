@@ -23,6 +23,9 @@ from hmpo.renderers.skeleton_occlusion import joint_occlusion
 if TYPE_CHECKING:
     from hmpo.manifests.metadata import ManifestInfo
 
+# Layers an OcclusionProbe keeps: a held configuration, the few goal candidates before it.
+_RECENT_LAYERS = 4
+
 
 class OcclusionProbe:
     """Per-joint occlusion states of a skeleton sequence for robot configurations.
@@ -49,6 +52,9 @@ class OcclusionProbe:
         self.margin = float(params.margin)
         self.renderer = RobotRenderer(detail=params.detail, camera_stream=camera_stream)
         self._empty: RobotLayer | None = None
+        # Recent layers by configuration: a held arm is one configuration over many frames,
+        # and the robot stage probes a hold before it labels the same frames.
+        self._layers: dict[bytes, RobotLayer] = {}
 
     @classmethod
     def from_info(cls, info: ManifestInfo) -> OcclusionProbe:
@@ -62,14 +68,25 @@ class OcclusionProbe:
         skeleton = np.asarray(skeleton, dtype=np.float64)
         out = np.empty(skeleton.shape[:2], dtype=np.int8)
         for t in range(len(q)):
-            layer = self.renderer.render_layer(q[t], self.camera)
+            layer = self._layer(q[t])
             out[t] = joint_occlusion(layer, skeleton[t], None, self.radius, self.margin)
         return out
 
     def coverage(self, q: np.ndarray) -> np.ndarray:
         """(T,) share of the image the robot covers at each configuration of ``q`` (T, 10)."""
         q = np.asarray(q, dtype=np.float64)
-        return np.array([self.renderer.render_layer(qt, self.camera).mask.mean() for qt in q])
+        return np.array([self._layer(qt).mask.mean() for qt in q])
+
+    def _layer(self, q: np.ndarray) -> RobotLayer:
+        """The robot's layer at ``q`` (10,) float64, rendered once for a recently seen ``q``."""
+        key = q.tobytes()
+        layer = self._layers.get(key)
+        if layer is None:
+            layer = self.renderer.render_layer(q, self.camera)
+            if len(self._layers) >= _RECENT_LAYERS:
+                del self._layers[next(iter(self._layers))]
+            self._layers[key] = layer
+        return layer
 
     def original(self, skeleton: np.ndarray) -> np.ndarray:
         """(T, J) int8 states without the robot (VISIBLE or OUTSIDE only)."""

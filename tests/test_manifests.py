@@ -35,6 +35,7 @@ from hmpo.occlusion_params import OcclusionParams
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
 from hmpo.renderers.occlusion_probe import OcclusionProbe
+from hmpo.renderers.skeleton_occlusion import joint_occlusion
 from hmpo.robot import load_fetch
 from hmpo.testing.walking import build_dataset
 
@@ -268,3 +269,31 @@ def test_the_probe_from_info_sees_what_the_labels_saw(product):
     q = np.array(table.column("robot_q").to_pylist(), dtype=np.float64)
     stored = np.array(table.column("joint_state").to_pylist(), dtype=np.int8)
     assert np.array_equal(probe.augmented(q, skeleton), stored)
+
+
+def test_the_probe_remembers_layers_without_changing_a_state(product):
+    """Held configurations are drawn once; states equal a fresh render of every frame, also
+    once more configurations than the probe keeps have gone by."""
+    info = ManifestInfo.load(product)
+    probe = OcclusionProbe.from_info(info)
+    table = read_manifest(product, sequences=[info.sequences[0].name])
+    table = table.filter(table.column("augmented"))
+    n = info.joint_set.n_joints
+    skeleton = np.array(table.column("skeleton").to_pylist(), dtype=np.float64).reshape(-1, n, 3)
+    q = np.array(table.column("robot_q").to_pylist(), dtype=np.float64)
+    rng = np.random.default_rng(4)
+    pick = rng.integers(0, len(q), 60)
+    q_frames = np.repeat(q[pick], 2, axis=0)  # each configuration held over two frames
+    q_frames[1::7, 3:] += rng.uniform(-0.3, 0.3, (len(q_frames[1::7]), 7))  # and new ones
+    frames = skeleton[rng.integers(0, len(skeleton), len(q_frames))]
+    fresh = np.array([
+        joint_occlusion(probe.renderer.render_layer(qt, probe.camera), st, None, probe.radius,
+                        probe.margin)
+        for qt, st in zip(q_frames, frames, strict=True)
+    ])  # fmt: skip
+    calls = []
+    draw = probe.renderer.render_layer
+    probe.renderer.render_layer = lambda qt, camera: calls.append(1) or draw(qt, camera)
+    assert np.array_equal(probe.augmented(q_frames, frames), fresh)
+    assert np.array_equal(probe.augmented(q_frames[::-1], frames[::-1]), fresh[::-1])
+    assert len(np.unique(q_frames, axis=0)) < len(calls) < 2 * len(q_frames)

@@ -72,7 +72,7 @@ def test_a_moving_obstacle_forces_the_trajectory_to_change(model, occ_scene):
     target = _gripper(model, scene.reference, first.at(np.array([t_hit]))[0])[0]
     near = _blob([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0], target - [0, 0, 0.15])
     res = rp.replan(0.0, near)
-    assert res is not None and res.evaluations <= cfg.max_evals_replan
+    assert res is not None and res.evaluations <= cfg.max_evals_replan + cfg.max_evals_rescue
     changed = rp.trajectory
     t = np.linspace(cfg.commit, scene.duration, 50)
     assert np.abs(changed.at(t)[0] - first.at(t)[0]).max() > 0.05
@@ -93,6 +93,35 @@ def test_a_moving_obstacle_forces_the_trajectory_to_change(model, occ_scene):
     assert res.trajectory.t_start == pytest.approx(cfg.commit)
     t0 = np.linspace(0.0, cfg.commit, 10)
     assert changed.at(t0)[0] == pytest.approx(first.at(t0)[0])
+
+
+def test_a_replan_left_in_collision_continues_and_ends_clearer(model, occ_scene):
+    from hmpo.planner.optimizer import Planner, Replanner
+
+    scene = occ_scene
+    far = _blob([0.0, 3.0], [3.0, 3.0, 0.5])
+    results = {}
+    for rescue in (0, 8):
+        cfg = PlannerConfig(use_occlusion=False, max_evals_rescue=rescue)
+        planner = Planner(model, scene.obstacles, scene.reference, cfg)
+        rp = Replanner(planner, scene.q_start, scene.q_goal, 0.0, scene.duration)
+        first = rp.initial(far).trajectory
+        # The prediction suddenly puts the person where the gripper was going at t = 2 s.
+        target = _gripper(model, scene.reference, first.at(np.array([2.0]))[0])[0]
+        near = _blob([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0], target - [0, 0, 0.15])
+        results[rescue] = rp.replan(0.0, near)
+    short, rescued = results[0], results[8]
+    n = short.info["n_segments"]
+    # Eight evaluations leave the arm in the capsule by more than the safety margin over one
+    # waypoint segment, which is what calls for the continuation; it then spends its budget.
+    assert short.evaluations <= 8
+    assert short.terms["human"] > PlannerConfig().safety_margin ** 2 / n
+    assert 8 < rescued.evaluations <= 16
+    # It continues on the same objective (capsules padded as in the first eight), so it ends
+    # lower, and deeper out of the capsule.
+    assert rescued.cost < short.cost
+    assert rescued.terms["human"] < short.terms["human"]
+    assert rescued.limits_ok
 
 
 def test_baseline_configuration_drops_occlusion_and_fixes_the_radius(model, occ_scene):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmpo.robot import FetchRobot, IKResult, load_fetch, solve_arm_ik
+from hmpo.robot import FetchRobot, IKResult, beyond_reach, load_fetch, solve_arm_ik
 
 
 @pytest.fixture(scope="module")
@@ -52,3 +52,26 @@ def test_ik_reports_unreachable_target(robot):
     assert not res.converged and res.iterations == 50
     assert res.error_m > 1.5  # the arm reaches about 1.1 m from the shoulder at most
     assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
+
+
+def test_beyond_reach_only_where_the_ik_cannot_converge(robot):
+    start = robot.default_pose
+    pivot = robot.fk(start)[0, robot.link_index("shoulder_pan_link"), :3, 3]
+    # Every configuration's gripper position is within reach, near the bound or not.
+    for target in _reachable_targets(robot, start, 200, seed=11):
+        assert not beyond_reach(robot, start, target)
+    rng = np.random.default_rng(3)
+    directions = rng.normal(size=(12, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    far = [pivot + d * r for d, r in zip(directions, rng.uniform(1.13, 1.5, 12), strict=True)]
+    for target in far:
+        assert beyond_reach(robot, start, target)
+        assert not solve_arm_ik(robot, start, target, n_seeds=8, max_iters=100).converged
+    # Within 1.10 m of the shoulder the bound says nothing (the arm reaches about 1.11 m).
+    assert not beyond_reach(robot, start, pivot + np.array([1.10, 0.0, 0.0]))
+    # The torso moves the shoulder, hence the reachable ball.
+    raised = start.copy()
+    raised[0] = robot.upper[0]
+    target = pivot + np.array([0.0, 0.0, 1.2])
+    assert beyond_reach(robot, start, target)
+    assert not beyond_reach(robot, raised, target)

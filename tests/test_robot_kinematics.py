@@ -179,3 +179,20 @@ def test_jacobian_matches_finite_differences(robot, configs):
     np.testing.assert_array_equal(
         robot.jacobian(configs[:5], joints="arm"), J[:, :, robot.arm_joint_indices]
     )
+
+
+def test_fk_upto_a_link_is_the_full_pass_on_its_chain(robot, configs):
+    full = robot.fk(configs)
+    for link in ("gripper_link", "wrist_flex_link", "head_camera_link", "torso_lift_link"):
+        part = robot.fk(configs, upto=link)
+        computed = np.isfinite(part).all(axis=(0, 2, 3))
+        assert computed[robot.link_index(link)] and computed[0]
+        # Same bits on the chain (what the IK relies on), NaN on every other link.
+        np.testing.assert_array_equal(part[:, computed], full[:, computed])
+        assert np.isnan(part[:, ~computed]).all()
+        assert computed.sum() < robot.n_links
+    chain = np.isfinite(robot.fk(configs, upto="gripper_link")).all(axis=(0, 2, 3))
+    names = {robot.link_names[i] for i in np.flatnonzero(chain)}
+    assert names == {"base_link", "torso_lift_link", "shoulder_pan_link", "shoulder_lift_link",
+                     "upperarm_roll_link", "elbow_flex_link", "forearm_roll_link",
+                     "wrist_flex_link", "wrist_roll_link", "gripper_link"}  # fmt: skip

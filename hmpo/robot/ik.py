@@ -29,6 +29,34 @@ class IKResult:
     seed_index: int
 
 
+# Slack on the reach bound for the rounding of the FK it is compared with (metres).
+_REACH_ROUNDING_M = 1e-9
+
+
+def beyond_reach(
+    robot: FetchRobot,
+    q_init: np.ndarray,
+    target_xyz: np.ndarray,
+    link: str = "gripper_link",
+    tol: float = 1e-4,
+) -> bool:
+    """True when no arm configuration puts ``link``'s origin within ``tol`` of ``target_xyz``
+    (torso and head at ``q_init``), so :func:`solve_arm_ik` cannot converge there: the target
+    is farther from the arm's pivot than :meth:`FetchRobot.arm_reach`. A failing IK runs all
+    its iterations, most of an augmentation's IK time; this test costs one FK.
+    """
+    reach = robot.arm_reach(link)
+    if reach is None:
+        return False
+    pivot, radius = reach
+    q0 = np.asarray(q_init, dtype=np.float64).reshape(robot.n_dof)
+    # solve_arm_ik starts from q_init clipped to the limits: the torso it keeps.
+    q0 = np.clip(q0, robot.lower, robot.upper)
+    origin = robot.fk(q0, upto=pivot)[0, robot.link_index(pivot), :3, 3]
+    distance = float(np.linalg.norm(np.asarray(target_xyz, dtype=np.float64) - origin))
+    return distance > radius + tol + _REACH_ROUNDING_M
+
+
 def solve_arm_ik(
     robot: FetchRobot,
     q_init: np.ndarray,
@@ -61,7 +89,7 @@ def solve_arm_ik(
     eye = np.eye(3)
     err = np.full(len(Q), np.inf)
     for it in range(max_iters + 1):
-        poses = robot.fk(Q)
+        poses = robot.fk(Q, upto=link)
         e = target - poses[:, slot, :3, 3]
         err = np.linalg.norm(e, axis=1)
         ok = np.flatnonzero(err <= tol)

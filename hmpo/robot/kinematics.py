@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .description import FetchDescription
+from .description import FetchDescription, Joint
 from .transforms import make_transform, skew
 
 if TYPE_CHECKING:
@@ -72,6 +72,39 @@ class _Step:
     m0: np.ndarray
     m1: np.ndarray | None  # cos term (revolute) or q term (prismatic)
     m2: np.ndarray | None  # sin term (revolute)
+
+
+@dataclass(frozen=True)
+class _Pass:
+    """The FK steps for some links (pass order), the link slots they leave unset, and the
+    revolute steps' terms stacked (q slots (R,), M0/Mc/Ms (R, 4, 4)); ``local_row`` is each
+    step's row in that stack, -1 for a fixed or prismatic step."""
+
+    steps: tuple[_Step, ...]
+    unset: np.ndarray
+    revolute_q: np.ndarray
+    m0: np.ndarray
+    mc: np.ndarray
+    ms: np.ndarray
+    local_row: tuple[int, ...]
+
+    @classmethod
+    def of(cls, steps: tuple[_Step, ...], unset: np.ndarray) -> _Pass:
+        revolute = [s for s in steps if s.q_index >= 0 and s.m2 is not None]
+        rows = {id(s): r for r, s in enumerate(revolute)}
+
+        def stack(terms: list[np.ndarray]) -> np.ndarray:
+            return np.array(terms, dtype=np.float64).reshape(len(terms), 4, 4)
+
+        return cls(
+            steps,
+            unset,
+            np.array([s.q_index for s in revolute], dtype=np.intp),
+            stack([s.m0 for s in revolute]),
+            stack([s.m1 for s in revolute]),
+            stack([s.m2 for s in revolute]),
+            tuple(rows.get(id(s), -1) for s in steps),
+        )
 
 
 class FetchRobot:
@@ -194,33 +227,38 @@ class FetchRobot:
             raise ValueError(f"q must be ({self.n_dof},) or (B, {self.n_dof}), got {q.shape}")
         return q2, single
 
-    def fk(self, q: np.ndarray) -> np.ndarray:
+    def fk(self, q: np.ndarray, upto: str | None = None) -> np.ndarray:
         """Link poses in ``base_link``: q (B, 10) or (10,) -> (B, n_links, 4, 4) float64.
 
         A single configuration still returns a batch of one, so callers index ``[0]``.
-        Joint values are used as given (no clamping to limits).
+        Joint values are used as given (no clamping to limits). With ``upto`` (a link name)
+        only that link and its ancestors are computed, the same values as a full pass; the
+        other slots are NaN. The IK iterates on one link's chain: half the links.
         """
         q2, _ = self._as_batch(q)
         B = q2.shape[0]
+        fk_pass = self._passes[upto]
         out = np.empty((B, self.n_links, 4, 4))
         out[:, 0] = np.eye(4)
+        if len(fk_pass.unset):
+            out[:, fk_pass.unset] = np.nan
         cos = np.cos(q2)
         sin = np.sin(q2)
-        for s in self._steps:
+        # Every revolute link's local transform at once (the same elementwise terms, in the
+        # same order, as one link at a time).
+        qr = fk_pass.revolute_q
+        local = (
+            fk_pass.m0 + fk_pass.mc * cos[:, qr, None, None] + fk_pass.ms * sin[:, qr, None, None]
+        )
+        for s, row in zip(fk_pass.steps, fk_pass.local_row, strict=True):
             parent = out[:, s.parent]
             if s.q_index < 0:
                 # (B*4, 4) @ (4, 4) is one BLAS call, several times faster than a stacked matmul.
                 out[:, s.link] = (parent.reshape(B * 4, 4) @ s.m0).reshape(B, 4, 4)
-                continue
-            if s.m2 is None:
-                local = s.m0 + s.m1 * q2[:, s.q_index, None, None]
+            elif row < 0:  # prismatic
+                np.matmul(parent, s.m0 + s.m1 * q2[:, s.q_index, None, None], out=out[:, s.link])
             else:
-                local = (
-                    s.m0
-                    + s.m1 * cos[:, s.q_index, None, None]
-                    + s.m2 * sin[:, s.q_index, None, None]
-                )
-            np.matmul(parent, local, out=out[:, s.link])
+                np.matmul(parent, local[:, row], out=out[:, s.link])
         return out
 
     def link_pose(self, q: np.ndarray, link: str) -> np.ndarray:
@@ -267,6 +305,7 @@ class FetchRobot:
         p = target[:, :3, 3] if point is None else target[:, :3, :3] @ point + target[:, :3, 3]
         J = np.zeros((T.shape[0], 6, len(cols)))
         ancestors = self._ancestors[link]
+        revolute, children = [], []
         for k, qi in enumerate(cols):
             info = self._joint_frames[qi]
             if info[0] not in ancestors:
@@ -276,8 +315,15 @@ class FetchRobot:
             if prismatic:
                 J[:, :3, k] = a
             else:
-                J[:, :3, k] = np.cross(a, p - T[:, child, :3, 3])
                 J[:, 3:, k] = a
+                revolute.append(k)
+                children.append(child)
+        if revolute:
+            # Linear part a x (p - joint origin), all revolute joints in one pass.
+            axes = np.swapaxes(J[:, 3:, revolute], 1, 2)
+            linear = np.empty_like(axes)
+            _cross(axes, p[:, None] - T[:, children][:, :, :3, 3], linear)
+            J[:, :3, revolute] = np.swapaxes(linear, 1, 2)
         return J
 
     @cached_property
@@ -296,19 +342,44 @@ class FetchRobot:
             )
         return tuple(out)
 
+    def _chain(self, link: str) -> list[Joint]:
+        """The joints from ``link`` up to the root, nearest first."""
+        desc = self.description
+        joints = []
+        cur = link
+        while cur != desc.root:
+            joints.append(desc.parent_joint[cur])
+            cur = joints[-1].parent
+        return joints
+
+    @cached_property
+    def _passes(self) -> dict[str | None, _Pass]:
+        """The FK pass over all links (key None) and, per link, over it and its ancestors."""
+        out = {None: _Pass.of(self._steps, np.zeros(0, dtype=np.intp))}
+        for link in self.link_names:
+            needed = {0} | {self._link_index[j.child] for j in self._chain(link)}
+            steps = tuple(s for s in self._steps if s.link in needed)
+            unset = np.array(sorted(set(range(self.n_links)) - needed), dtype=np.intp)
+            out[link] = _Pass.of(steps, unset)
+        return out
+
     @cached_property
     def _ancestors(self) -> dict[str, frozenset[str]]:
-        desc = self.description
-        out = {}
-        for link in self.link_names:
-            names = []
-            cur = link
-            while cur != desc.root:
-                j = desc.parent_joint[cur]
-                names.append(j.name)
-                cur = j.parent
-            out[link] = frozenset(names)
-        return out
+        return {link: frozenset(j.name for j in self._chain(link)) for link in self.link_names}
+
+    def arm_reach(self, link: str = "gripper_link") -> tuple[str, float] | None:
+        """(pivot, reach): ``link``'s origin stays within ``reach`` metres of the ``pivot``
+        link's origin whatever the arm joints, and only the torso moves the pivot. The pivot
+        is the child of the first arm joint above ``link`` (a joint turns its child about the
+        child's origin); the reach, the joint offsets below it laid end to end (rotations
+        keep lengths). None when no arm joint moves ``link`` or one from the pivot down
+        slides."""
+        chain = self._chain(link)
+        arm = set(ARM_JOINT_NAMES)
+        top = max((k for k, j in enumerate(chain) if j.name in arm), default=None)
+        if top is None or any(j.type == "prismatic" for j in chain[: top + 1]):
+            return None
+        return chain[top].child, sum(float(np.linalg.norm(j.origin[:3, 3])) for j in chain[:top])
 
     # ----------------------------------------------------------------------------- geometry
     @cached_property
@@ -376,6 +447,18 @@ class FetchRobot:
         from .bullet import link_indices
 
         return link_indices(self, body_id, client)
+
+
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """a x b over the last axis (..., 3) into ``out``: the products and differences
+    ``np.cross`` takes, in its order (the same bits), without its per-call axis handling,
+    which cost the IK more than the arithmetic on its few seeds."""
+    np.multiply(a[..., 1], b[..., 2], out=out[..., 0])
+    out[..., 0] -= a[..., 2] * b[..., 1]
+    np.multiply(a[..., 2], b[..., 0], out=out[..., 1])
+    out[..., 1] -= a[..., 0] * b[..., 2]
+    np.multiply(a[..., 0], b[..., 1], out=out[..., 2])
+    out[..., 2] -= a[..., 1] * b[..., 0]
 
 
 @lru_cache(maxsize=1)
