@@ -13,7 +13,9 @@ renderer's one-off build are not throughput); best of ``REPEATS`` runs, the two 
 alternating. ``torch`` runs on
 one thread (the main process does the ``num_workers=0`` work and collation).
 ``ratio_on_demand_to_prerendered`` is on-demand / pre-rendered samples/s at each worker
-count and, under ``"best"``, best on-demand over best pre-rendered; the goal is >= 0.8.
+count and, under ``"best"``, best on-demand over best pre-rendered; the goal (issue 15) is
+>= 1.0 at every worker count, so ``goal_met`` needs all three. ``load_average`` is the host's
+1/5/15-minute load when the run starts and ends (the figures are only as quiet as the host).
 ``dataloader_ceiling_samples_per_s``: the same DataLoader over free samples of the same
 shapes (all-zero tensors), i.e. what collation and worker-to-main transfer alone allow.
 ``cpu_ms_per_sample_0_workers``: CPU time per sample of the in-process loader (best of the
@@ -40,6 +42,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from bench.run import load_average  # noqa: E402
 from hmpo.atomic import atomic_write_text  # noqa: E402
 
 SAMPLES = 128
@@ -48,7 +51,7 @@ WORKERS = (0, 1, 2)
 REPEATS = 5
 # Without data/manifests/demo, only this many sequences of data/demo are augmented (time).
 AUGMENT_SEQUENCES = 2
-GOAL = 0.8
+GOAL = 1.0
 OUT = Path("runs/bench/dataloader.json")
 DEMO_ROOT, DEMO_MANIFESTS = Path("data/demo"), Path("data/manifests/demo")
 # The temporary demo when data/demo is absent: 4 sequences x 15 s at 5 fps (300 frames).
@@ -121,6 +124,7 @@ def run() -> dict:
     from hmpo.loaders.dataset import OcclusionDataset
     from hmpo.loaders.dataset_prerender import prerender
 
+    load_start = load_average()
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -169,7 +173,7 @@ def run() -> dict:
         "dataloader_ceiling_samples_per_s": ceiling,
         "cpu_ms_per_sample_0_workers": {m: round(v, 2) for m, v in cpu_ms.items()},
         "goal_ratio": GOAL,
-        "goal_met": ratio["best"] >= GOAL,
+        "goal_met": all(ratio[str(w)] >= GOAL for w in WORKERS),
         "dataset_source": source,
         "image_size": image,
         "samples": n,
@@ -183,7 +187,7 @@ def run() -> dict:
         "prerendered_bytes_per_sample": round(disk / n),
         "prerender_seconds": round(prerender_s, 2),
         "cpus": os.cpu_count(),
-        "load_average_1min": round(os.getloadavg()[0], 2),
+        "load_average": {"start": load_start, "end": load_average()},
     }
 
 
@@ -206,7 +210,12 @@ def format_table(figures: dict) -> str:
         f"prerendered {cpu['prerendered']:.1f} ms"
     )
     met = "met" if figures["goal_met"] else "NOT met"
-    lines.append(f"best on-demand / best prerendered: {ratio['best']:.2f} (goal >= {GOAL}: {met})")
+    lines.append(
+        f"on-demand / prerendered at every worker count >= {GOAL}: {met} "
+        f"(best over best {ratio['best']:.2f})"
+    )
+    load = figures["load_average"]
+    lines.append(f"host load (1/5/15 min): start {load['start']}, end {load['end']}")
     return "\n".join(lines)
 
 

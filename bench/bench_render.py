@@ -17,8 +17,9 @@ frame (which on-demand rendering still needs) to the render. ``crop224_ms``: 224
 of both 640x480 streams around the gripper; ``crop224_from_1080p_ms``: a 448x448 window of a
 1920x1080 Watch-n-Patch frame resampled to 224 plus the depth window of the same angle.
 
-Times are per frame, median over repeats, mean over configurations. ``python
-bench/bench_render.py`` prints the table.
+Times are per frame, median over repeats, mean over configurations; ``load_average`` is the
+host's 1/5/15-minute load when the run starts and ends. ``python bench/bench_render.py``
+prints the table.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ import time  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+
+from bench.run import load_average  # noqa: E402
 
 N_CONFIGS = 16
 REPEATS = 9
@@ -191,6 +194,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
     from hmpo.renderers.robot_adapter import default_robot
     from hmpo.testing.images import synthetic_colour, synthetic_depth
 
+    load_start = load_average()
     cc, dc = UTKINECT_COLOUR, UTKINECT_DEPTH.scaled(2.0)
     offset = np.asarray(KINECT_V1_DEPTH_TO_COLOUR)
     robot = default_robot()
@@ -303,6 +307,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
     figures["mesh_triangles_full"] = renderers["full"].mesh.n_faces
     reference.close()
     figures.update(_memory())
+    figures["load_average"] = {"start": load_start, "end": load_average()}
     return figures
 
 

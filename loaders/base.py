@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 import inspect
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -15,12 +16,17 @@ from hmpo.loaders.sequence import DatasetFormatError, Sequence
 from hmpo.skeletons import JointSet
 
 
-def resolve_inside(root: Path, relative: str) -> Path:
+def resolve_inside(root: str | os.PathLike, relative: str) -> Path:
     """``root / relative``, refusing paths that escape the dataset root."""
-    root = Path(root).resolve()
-    path = (root / relative).resolve()
-    if path != root and root not in path.parents:
-        raise DatasetFormatError(relative, f"path escapes the dataset root {root}")
+    return Path(_resolve_inside_real(os.path.realpath(root), relative))
+
+
+def _resolve_inside_real(real_root: str, relative: str) -> str:
+    # Strings, not Path.resolve() and Path.parents: those cost ~0.2 ms a file, a fifth of
+    # decoding a demo frame, and a Dataset sample resolves eight.
+    path = os.path.realpath(os.path.join(real_root, relative))
+    if path != real_root and not path.startswith(os.path.join(real_root, "")):
+        raise DatasetFormatError(relative, f"path escapes the dataset root {real_root}")
     return path
 
 
@@ -73,6 +79,9 @@ class DatasetReader(abc.ABC):
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetFormatError(self.root, "dataset root is not a directory")
+        # Resolved once, and each folder once: a frame's load then checks only its own file.
+        self._real_root = os.path.realpath(self.root)
+        self._real_folders: dict[str, str] = {}
         self.max_distance_m = positive("max_distance_m", max_distance_m)
         self.verify_images = boolean("verify_images", verify_images)
 
@@ -120,7 +129,18 @@ class DatasetReader(abc.ABC):
         return []
 
     def path(self, relative_path: str) -> Path:
-        return resolve_inside(self.root, relative_path)
+        """``root / relative_path`` resolved, refusing a path that escapes the root."""
+        folder, name = os.path.split(relative_path)
+        if name in ("", ".", ".."):
+            return Path(_resolve_inside_real(self._real_root, relative_path))
+        real_folder = self._real_folders.get(folder)
+        if real_folder is None:
+            real_folder = _resolve_inside_real(self._real_root, folder)
+            self._real_folders[folder] = real_folder
+        path = os.path.join(real_folder, name)
+        if os.path.islink(path):  # the file itself may point anywhere
+            path = _resolve_inside_real(self._real_root, path)
+        return Path(path)
 
     def read_all(self) -> list[Sequence]:
         return [self.read_sequence(n) for n in self.sequence_names()]

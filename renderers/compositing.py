@@ -17,6 +17,7 @@ background at 65535; :func:`depth_to_u8` an 8-bit view scaled to ``background_de
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -197,10 +198,17 @@ def _composite_depth(box, layer_depth, background, out_depth, out_occlusion):
 
 def _lookup_terms(colour: PinholeCamera, depth: PinholeCamera, offset: np.ndarray):
     """Per-column/row terms of :func:`_front_mask` (colour pixel -> depth pixel)."""
+    return _lookup_terms_of(colour, depth, tuple(float(x) for x in offset))
+
+
+# A sample's history frames share one crop, so its cameras repeat: their terms are kept.
+@functools.lru_cache(maxsize=64)
+def _lookup_terms_of(colour: PinholeCamera, depth: PinholeCamera, offset: tuple[float, ...]):
     u = np.arange(colour.width, dtype=np.float64)
     v = np.arange(colour.height, dtype=np.float64)
     col_p = depth.fx * (u - colour.cx) / colour.fx + depth.cx
     row_p = depth.fy * (v - colour.cy) / colour.fy + depth.cy
+    col_p.flags.writeable = row_p.flags.writeable = False  # shared by every call
     q0 = depth.fx * offset[0] + depth.cx * offset[2]
     q1 = depth.fy * offset[1] + depth.cy * offset[2]
     return col_p, row_p, float(q0), float(q1), float(offset[2])

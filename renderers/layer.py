@@ -139,7 +139,7 @@ class MeshRasterizer:
             self._codes,
         )
         drawn = box[2] > box[0]
-        box_t = tuple(int(b) for b in box) if drawn else (0, 0, 0, 0)
+        box_t = tuple(box.tolist()) if drawn else (0, 0, 0, 0)
         depth = np.full((height, width), np.inf, dtype=np.float32)
         if depth_only:
             if drawn:

@@ -67,18 +67,16 @@ def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box)
     # moves by -b / a per row. Left bounds (a > 0) and right bounds (a < 0) are kept apart;
     # a horizontal edge (a = 0) bounds y only, which the row range already enforces.
     s = 1.0 if area > 0 else -1.0
+    # A triangle's three edge coefficients ``a`` sum to 0, so at most two are of one sign:
+    # two left and two right bounds suffice.
     left0 = -1e30
     left1 = -1e30
-    left2 = -1e30
     right0 = 1e30
     right1 = 1e30
-    right2 = 1e30
     dl0 = 0.0
     dl1 = 0.0
-    dl2 = 0.0
     dr0 = 0.0
     dr1 = 0.0
-    dr2 = 0.0
     for k in range(3):
         if k == 0:
             px, py, qx, qy = x1, y1, x2, y2
@@ -96,17 +94,13 @@ def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box)
             if ea > 0:
                 if left0 == -1e30:
                     left0, dl0 = start, slope
-                elif left1 == -1e30:
-                    left1, dl1 = start, slope
                 else:
-                    left2, dl2 = start, slope
+                    left1, dl1 = start, slope
             else:
                 if right0 == 1e30:
                     right0, dr0 = start, slope
-                elif right1 == 1e30:
-                    right1, dr1 = start, slope
                 else:
-                    right2, dr2 = start, slope
+                    right1, dr1 = start, slope
         elif eb * ymin + ec < 0.0 and eb * ymax + ec < 0.0:
             return False
     any_inside = False
@@ -116,14 +110,12 @@ def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box)
     by1 = -1
     step = np.float32(a_z)
     for y in range(ymin, ymax + 1):
-        lo = max(xlo, int(math.ceil(max(left0, left1, left2))))
-        hi = min(xhi, int(math.floor(min(right0, right1, right2))))
+        lo = max(xlo, int(math.ceil(max(left0, left1))))
+        hi = min(xhi, int(math.floor(min(right0, right1))))
         left0 += dl0
         left1 += dl1
-        left2 += dl2
         right0 += dr0
         right1 += dr1
-        right2 += dr2
         if lo > hi:
             continue
         any_inside = True

@@ -42,9 +42,9 @@ def _camera_link_transform(robot: FetchRobot, stream: str) -> tuple[int, np.ndar
 
 
 def _translation(offset: np.ndarray) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, 3] = offset
-    return t
+    x, y, z = (float(v) for v in offset)
+    # A literal, not np.eye: np.eye's strided fill costs more than the rest of the call.
+    return np.array([[1.0, 0, 0, x], [0, 1.0, 0, y], [0, 0, 1.0, z], [0, 0, 0, 1.0]])
 
 
 class RobotRenderer:

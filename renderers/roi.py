@@ -75,4 +75,5 @@ class Roi:
             interpolation = cv2.INTER_AREA
         else:
             interpolation = cv2.INTER_LINEAR
-        return cv2.resize(np.ascontiguousarray(window), size, interpolation=interpolation)
+        # OpenCV reads the strided window in place: no contiguous copy first.
+        return cv2.resize(window, size, interpolation=interpolation)

@@ -23,6 +23,10 @@ class JointState(IntEnum):
     OUTSIDE = 2  # projects outside the image, behind the camera, or missing (NaN)
 
 
+# int8 scalars: np.where then makes the int8 states directly (no enum or int64 pass).
+_VISIBLE, _OUTSIDE = np.int8(JointState.VISIBLE), np.int8(JointState.OUTSIDE)
+
+
 @njit(cache=True, nogil=True)
 def _window_min(depth, pixels, inside, radius, out):
     h, w = depth.shape
@@ -56,11 +60,13 @@ def joint_occlusion(
     skeleton = np.asarray(skeleton, dtype=np.float64).reshape(-1, 3)
     pixels, z = camera.project(skeleton)
     inside = camera.contains(pixels) & (z > 0) & np.isfinite(z)
-    states = np.where(inside, JointState.VISIBLE, JointState.OUTSIDE).astype(np.int8)
+    states = np.where(inside, _VISIBLE, _OUTSIDE)
     if layer.empty or not inside.any():
         return states
     nearest = np.full(len(skeleton), np.inf)
-    _window_min(layer.depth, np.nan_to_num(pixels), inside, int(radius), nearest)
+    # Only joints inside the image are read, and their pixels are finite (contains() is
+    # False for NaN): no NaN cleaning needed.
+    _window_min(layer.depth, pixels, inside, int(radius), nearest)
     states[inside & (nearest < z - margin)] = JointState.OCCLUDED
     return states
 

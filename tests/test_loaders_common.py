@@ -1,6 +1,8 @@
 """Shared format helpers: number lines, OpenCV XML, MAT bytes, images, the body.mat walker."""
 
 import json
+import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from hmpo.loaders.formats.common import (
     atomic_write_bytes,
     load_colour_image,
     load_mat,
+    load_mat_array,
     mat_bytes,
     mat_variable,
     parse_number_lines,
@@ -126,6 +129,59 @@ def test_mat_variable_missing_and_unreadable_mat_name_the_file(tmp_path):
     with pytest.raises(DatasetFormatError, match="not a readable MAT file") as info:
         load_mat(path, "office_class/x/gnd.mat")
     assert info.value.path == "office_class/x/gnd.mat"
+
+
+def _as_scipy_gives(array, expected):
+    assert array.dtype == expected.dtype and array.shape == expected.shape
+    assert array.strides == expected.strides and array.flags.writeable
+    np.testing.assert_array_equal(array, expected)
+
+
+@pytest.mark.parametrize("compress", [True, False])
+def test_load_mat_array_is_scipys_array(tmp_path, compress):
+    rng = np.random.default_rng(0)
+    values = {
+        "double": rng.random((6, 5)),
+        "uint16": rng.integers(0, 65535, (4, 7)).astype(np.uint16),
+        "int8": rng.integers(-100, 100, (3, 2)).astype(np.int8),
+        "scalar": np.array([[2.5]]),  # the smallest element fits the tag ("small" format)
+        "cube": rng.random((2, 3, 4)).astype(np.float32),
+        # Read by SciPy instead: the same arrays either way.
+        "complex": np.array([[1 + 2j, 3j]]),
+        "logical": np.array([[True, False]]),
+        "text": "depth",
+    }
+    path = tmp_path / "frame.mat"
+    for name, value in values.items():
+        path.write_bytes(mat_bytes({"before": np.arange(3.0), name: value}, compress=compress))
+        _as_scipy_gives(load_mat_array(path, name, "x.mat"), scipy.io.loadmat(path)[name])
+    with pytest.raises(DatasetFormatError, match="no variable 'depth'"):
+        load_mat_array(path, "depth", "x.mat")
+    path.write_bytes(b"not a mat file at all" * 10)
+    with pytest.raises(DatasetFormatError, match="not a readable MAT file"):
+        load_mat_array(path, "depth", "x.mat")
+    with pytest.raises(DatasetFormatError, match="missing"):
+        load_mat_array(tmp_path / "none.mat", "depth", "x.mat")
+
+
+def test_load_mat_array_keeps_the_stored_type_of_a_matlab_file(tmp_path):
+    # MATLAB stores a double matrix of small whole numbers as uint8 (SciPy never writes
+    # that): SciPy returns the stored type, and so must the direct read.
+    def element(kind: int, payload: bytes) -> bytes:
+        return struct.pack("<II", kind, len(payload)) + payload + b"\0" * (-len(payload) % 8)
+
+    header = b"MATLAB 5.0 MAT-file".ljust(116, b" ") + b"\0" * 8 + b"\x00\x01IM"
+    flags = element(6, struct.pack("<II", 6, 0))  # mxDOUBLE_CLASS
+    dims = element(5, struct.pack("<ii", 2, 3))
+    name = struct.pack("<HH", 1, 3) + b"dep\0"  # a short name: a "small" miINT8 element
+    matrix = element(14, flags + dims + name + element(2, bytes([1, 2, 3, 250, 7, 9])))
+    packed = zlib.compress(matrix)
+    for body in (matrix, struct.pack("<II", 15, len(packed)) + packed):
+        path = tmp_path / "matlab.mat"
+        path.write_bytes(header + body)
+        expected = scipy.io.loadmat(path)["dep"]
+        assert expected.dtype == np.uint8 and expected.tolist() == [[1, 3, 7], [2, 250, 9]]
+        _as_scipy_gives(load_mat_array(path, "dep", "matlab.mat"), expected)
 
 
 def test_atomic_write_leaves_only_the_file(tmp_path):

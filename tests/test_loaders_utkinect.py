@@ -219,6 +219,31 @@ def test_image_errors_at_load_time_name_the_file(tmp_path):
         reader.read_sequence("s99_e99")
 
 
+def test_load_paths_follow_links_and_stay_inside_the_root(tmp_path):
+    root = tmp_path / "root"
+    build_utkinect(root, names=("s01_e01",), images=True, n=3)
+    reader = UTKinectReader(root)
+    first, second, third = reader.read_sequence("s01_e01").colour_paths[:3]
+    expected = reader.load_colour(second)  # the reader has now resolved this folder
+    # A file of that folder linked to another inside the root loads the other one...
+    (root / first).unlink()
+    (root / first).symlink_to((root / second).name)
+    np.testing.assert_array_equal(reader.load_colour(first), expected)
+    # ...and one linked out of the root is refused, as is a folder linked out of it.
+    outside = tmp_path / "outside.jpg"
+    outside.write_bytes((root / third).read_bytes())
+    (root / third).unlink()
+    (root / third).symlink_to(outside)
+    with pytest.raises(DatasetFormatError, match="escapes the dataset root"):
+        reader.load_colour(third)
+    (root / "RGB" / "elsewhere").symlink_to(tmp_path, target_is_directory=True)
+    with pytest.raises(DatasetFormatError, match="escapes the dataset root"):
+        reader.load_colour("RGB/elsewhere/outside.jpg")
+    # A root that is itself a link resolves through it.
+    (tmp_path / "link").symlink_to(root, target_is_directory=True)
+    assert UTKinectReader(tmp_path / "link").path(second) == (root / second).resolve()
+
+
 def test_camera_overrides_round_trip(tmp_path):
     colour, depth = UTKINECT_COLOUR.scaled(0.5), UTKINECT_DEPTH.scaled(0.5)
     writer = UTKinectWriter(tmp_path, colour, depth)

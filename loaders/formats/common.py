@@ -20,6 +20,7 @@ import scipy.io
 
 from hmpo.atomic import atomic_write_bytes as shared_atomic_write_bytes
 from hmpo.camera import PinholeCamera
+from hmpo.loaders.formats.mat5 import MatLayoutError, read_numeric
 from hmpo.loaders.sequence import DatasetFormatError
 
 CAMERAS_FILE = "hmpo_cameras.json"
@@ -120,7 +121,8 @@ def atomic_write_text(path: Path, text: str) -> None:
 def _decode(path: Path, shown: str, flags: int) -> np.ndarray:
     if not path.is_file():
         raise DatasetFormatError(shown, "image file is missing")
-    data = np.fromfile(path, dtype=np.uint8)
+    with open(path, "rb") as file:  # twice as fast as np.fromfile for a frame-sized file
+        data = np.frombuffer(file.read(), dtype=np.uint8)
     try:
         image = cv2.imdecode(data, flags) if data.size else None
     except cv2.error:
@@ -130,8 +132,15 @@ def _decode(path: Path, shown: str, flags: int) -> np.ndarray:
     return image
 
 
+# OpenCV >= 4.10 decodes straight to RGB (the same pixels as BGR then swapped, without the
+# extra pass over the frame); older versions swap after decoding.
+_IMREAD_RGB = getattr(cv2, "IMREAD_COLOR_RGB", None)
+
+
 def load_colour_image(path: Path, shown: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB from a JPEG or PNG; DatasetFormatError if missing or corrupt."""
+    if _IMREAD_RGB is not None:
+        return _decode(path, shown, _IMREAD_RGB)
     image = _decode(path, shown, cv2.IMREAD_COLOR)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
@@ -172,7 +181,9 @@ def load_mat(path: Path, shown: str, **kwargs) -> dict:
     if not Path(path).is_file():
         raise DatasetFormatError(shown, "MAT file is missing")
     try:
-        return scipy.io.loadmat(path, **kwargs)
+        # An open file: loadmat's own check of what it was given (dir()) costs half as much.
+        with open(path, "rb") as file:
+            return scipy.io.loadmat(file, **kwargs)
     except Exception as e:  # SciPy raises ValueError, TypeError, OSError, zlib.error...
         raise DatasetFormatError(shown, f"not a readable MAT file ({type(e).__name__}: {e})") from e
 
@@ -183,6 +194,23 @@ def mat_variable(contents: dict, name: str, shown: str) -> np.ndarray:
         found = sorted(k for k in contents if not k.startswith("__"))
         raise DatasetFormatError(shown, f"MAT file has no variable {name!r} (found {found})")
     return contents[name]
+
+
+def load_mat_array(path: Path, name: str, shown: str) -> np.ndarray:
+    """Variable ``name`` of a MAT file: ``mat_variable(load_mat(path, shown), name, shown)``.
+
+    A real numeric matrix of a little-endian MAT v5 file (a depth frame) is read by
+    :func:`hmpo.loaders.formats.mat5.read_numeric`: SciPy's array without ``loadmat``'s
+    per-file set-up. Any other file or variable goes through SciPy.
+    """
+    try:
+        with open(path, "rb") as file:
+            array = read_numeric(file.read(), name)
+    except (OSError, MatLayoutError):
+        array = None  # missing, unreadable or unusual: SciPy's reading and its messages
+    if array is None:
+        return mat_variable(load_mat(path, shown), name, shown)
+    return array
 
 
 # SciPy stamps the MAT header with the current time; a fixed text keeps output byte-identical.

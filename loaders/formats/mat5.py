@@ -1,4 +1,5 @@
-"""A streaming MAT v5 walker that pulls the skeletons out of a Watch-n-Patch ``body.mat``.
+"""A streaming MAT v5 walker: the skeletons of a Watch-n-Patch ``body.mat``, and one real
+numeric matrix (a depth frame) as SciPy would give it.
 
 ``scipy.io.loadmat`` builds a Python object for every one of the ~900 nested
 arrays per frame (6 body slots x 25 joint structs x 6 fields) and manages a few
@@ -7,6 +8,9 @@ not needed by its byte count (untracked slots, and ``color``, ``depth``,
 ``rotation``, ``pcloud``) and decodes only ``isBodyTracked``, ``trackingState``
 and ``camera``. It understands exactly the MAT v5 subset that layout needs;
 anything else raises :class:`MatLayoutError` and the caller falls back to SciPy.
+
+:func:`read_numeric` reads a plain numeric matrix without ``loadmat``'s per-file set-up (a
+third less time for a demo depth frame), the same array; the same fallback otherwise.
 """
 
 from __future__ import annotations
@@ -79,6 +83,11 @@ class _Reader:
         if unpack is None or nbytes == 0:
             raise MatLayoutError(f"numeric data of MAT type {mtype} at byte {pos}")
         return unpack(self.data, start)[0]
+
+    def flags(self, pos: int) -> int:
+        """The array-flags word (class in the low byte) of the miMATRIX at ``pos``."""
+        _, _, fstart, _ = self.tag(self.tag(pos)[2])
+        return self.u32(self.data, fstart)[0]
 
     def matrix(self, pos: int) -> tuple[int, tuple[int, ...], bytes, int, int]:
         """(class, dims, name, position after the name, end) of the miMATRIX at ``pos``."""
@@ -208,7 +217,8 @@ def _decode_joints(r: _Reader, t: _JointTemplate, pos: int, n: int):
     return states, camera
 
 
-def _variable(data: bytes, name: bytes) -> tuple[_Reader, int] | None:
+def _top_level(data: bytes):
+    """(reader, position) of each top-level element, compressed ones decompressed."""
     if len(data) < 128 or data[124:126] not in (b"\x00\x01", b"\x01\x00"):
         raise MatLayoutError("not a MAT v5 file")
     endian = {b"IM": "<", b"MI": ">"}.get(data[126:128])
@@ -225,10 +235,46 @@ def _variable(data: bytes, name: bytes) -> tuple[_Reader, int] | None:
                 reader, at = _Reader(zlib.decompress(data[start:nxt]), endian), 0
             except zlib.error as e:
                 raise MatLayoutError(f"bad compressed element: {e}") from e
+        yield reader, at
+        pos = nxt
+
+
+def _variable(data: bytes, name: bytes) -> tuple[_Reader, int] | None:
+    for reader, at in _top_level(data):
         if reader.tag(at)[0] == _MI_MATRIX and reader.matrix(at)[2] == name:
             return reader, at
-        pos = nxt
     return None
+
+
+_COMPLEX, _LOGICAL = 0x0800, 0x0200  # array-flag bits (SciPy gives complex / bool arrays)
+
+
+def read_numeric(data: bytes, name: str) -> np.ndarray | None:
+    """Variable ``name`` of a little-endian MAT v5 file's bytes when it is a real, non-empty
+    numeric matrix: ``scipy.io.loadmat``'s array (the stored dtype, column-major, writeable;
+    the last of equal names). None if the file has no such variable; MatLayoutError for any
+    other file or variable (complex, logical, empty, sparse, char, cell, struct)."""
+    found = None
+    try:
+        for reader, at in _top_level(data):
+            if reader.e != "<" or reader.tag(at)[0] != _MI_MATRIX:
+                raise MatLayoutError("not a little-endian file of arrays")
+            cls, dims, var_name, content, end = reader.matrix(at)
+            if var_name != name.encode("latin-1"):
+                continue
+            flags = reader.flags(at)
+            if cls not in _MX_NUMERIC or flags & (_COMPLEX | _LOGICAL):
+                raise MatLayoutError(f"{name} is not a real numeric matrix (flags {flags:#x})")
+            values = reader.numbers(content)
+            count = math.prod(dims)
+            if reader.tag(content)[3] != end or len(values) != count or count == 0:
+                raise MatLayoutError(f"{name}: unexpected values for dims {dims}")
+            found = values.reshape(dims, order="F").copy(order="F")
+    except MatLayoutError:
+        raise
+    except (struct.error, IndexError, ValueError) as e:
+        raise MatLayoutError(f"unexpected MAT layout ({type(e).__name__}: {e})") from e
+    return found
 
 
 def read_body(data: bytes, n_joints: int = 25) -> BodyArrays | None:

@@ -38,6 +38,7 @@ from hmpo.loaders.formats.common import (
     list_names,
     load_colour_image,
     load_mat,
+    load_mat_array,
     mat_bytes,
     mat_variable,
     read_cameras,
@@ -327,7 +328,7 @@ class WatchNPatchReader(KinectReader):
 
     def load_depth(self, relative_path: str) -> np.ndarray:
         path = self.path(relative_path)
-        depth = np.asarray(mat_variable(load_mat(path, relative_path), "depth", relative_path))
+        depth = np.asarray(load_mat_array(path, "depth", relative_path))
         if depth.ndim != 2 or depth.dtype.kind not in "uif":
             raise DatasetFormatError(
                 relative_path, f"'depth' is not a 2-D numeric array ({depth.dtype} {depth.shape})"
