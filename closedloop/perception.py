@@ -78,20 +78,28 @@ class HeadCamera:
         history = nearest_frames(self.times, times, self.tolerance)
         frames = (self.start + history.frame).tolist()
         q_full = [self.robot_q(q) for q in executed.at(times)[0]]
-        # The crops of the manifest's rows of these frames without jitter (crop_for_frame).
-        crops = window_crops(ds.crop_anchor, frames[-1], frames, ds.crop_for_frame)
-        images = render_window(
-            range(len(frames)),
-            lambda k: ds.render_view(frames[k], q_full[k], crops[k], channels=channels),
-            channels,
-        )
-        skeleton = ds.index.skeleton[frames]
         hidden = np.stack(
             [
                 self.joint_states(f, q) == JointState.OCCLUDED
                 for f, q in zip(frames, q_full, strict=True)
             ]
         )
+        items = list(range(len(frames)))
+        if ds.crop_joints == "visible":
+            # Around the joints the live robot leaves in view, as the Dataset's augmented rows.
+            boxes = ds.visible_boxes(frames, hidden)
+            crops = window_crops(
+                ds.crop_anchor, items[-1], items, lambda k: ds.crop_of_box(boxes[k])
+            )
+        else:
+            # The crops of the manifest's rows of these frames without jitter (crop_for_frame).
+            crops = window_crops(ds.crop_anchor, frames[-1], frames, ds.crop_for_frame)
+        images = render_window(
+            items,
+            lambda k: ds.render_view(frames[k], q_full[k], crops[k], channels=channels),
+            channels,
+        )
+        skeleton = ds.index.skeleton[frames]
         batch = window_tensors(images, skeleton, hidden, history.before, crops, ds.colour_camera)
         return {k: v[None] for k, v in batch.items()}
 

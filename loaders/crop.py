@@ -21,6 +21,9 @@ import numpy as np
 from hmpo.camera import PinholeCamera
 from hmpo.renderers.roi import Roi
 
+# Which joints a crop boxes: every recorded joint (amodal, what the paper's datasets' skeletons
+# give) or only those the robot leaves visible (what a person detector on the image sees).
+CROP_JOINTS = ("recorded", "visible")
 DEFAULT_MARGIN = 0.15
 DEFAULT_MIN_SIDE = 0.25
 # Assumed person depth when a sequence starts without any skeleton (m).

@@ -66,7 +66,14 @@ from torch.utils.data import Dataset
 
 from hmpo.camera import PinholeCamera
 from hmpo.labels import FUTURE_HIDDEN, FUTURE_NONE, VISIBLE
-from hmpo.loaders.crop import DEFAULT_MARGIN, DEFAULT_MIN_SIDE, CropPair, crop_pair, jittered
+from hmpo.loaders.crop import (
+    CROP_JOINTS,
+    DEFAULT_MARGIN,
+    DEFAULT_MIN_SIDE,
+    CropPair,
+    crop_pair,
+    jittered,
+)
 from hmpo.loaders.crop import person_boxes as _person_boxes
 from hmpo.loaders.data_root import find_data_root
 from hmpo.loaders.dataset_index import IGNORE_INDEX, ManifestIndex
@@ -146,6 +153,7 @@ class OcclusionDataset(Dataset):
         cache_frames: int = 16,
         verify: bool = True,
         crop_anchor: str = "sample",
+        crop_joints: str = "recorded",
     ) -> None:
         unknown = [c for c in channels if c not in CHANNELS]
         if unknown:
@@ -156,6 +164,8 @@ class OcclusionDataset(Dataset):
             raise ValueError("history, history_dt and crop must be positive")
         if crop_anchor not in CROP_ANCHORS:
             raise ValueError(f"crop_anchor must be one of {CROP_ANCHORS}, not {crop_anchor!r}")
+        if crop_joints not in CROP_JOINTS:
+            raise ValueError(f"crop_joints must be one of {CROP_JOINTS}, not {crop_joints!r}")
         if detail not in DETAILS:
             raise ValueError(f"detail must be one of {DETAILS}, not {detail!r}")
         self.manifest_dir = Path(manifest_dir)
@@ -168,6 +178,7 @@ class OcclusionDataset(Dataset):
         self.crop_margin, self.crop_min_side = float(crop_margin), float(crop_min_side)
         self.crop_jitter = float(crop_jitter)
         self.crop_anchor = crop_anchor
+        self.crop_joints = crop_joints
         self.seed, self.epoch = int(seed), 0
         self.detail = detail
         self.cache_frames = int(cache_frames)
@@ -194,13 +205,17 @@ class OcclusionDataset(Dataset):
         self._past = self.index.lookup(self.delta_timestamps)
         self._future = self.index.lookup(np.asarray(self.horizons))
         self._visibility_columns = self.index.horizon_columns(self.horizons)
-        self.boxes = _person_boxes(
-            self.index.skeleton,
-            self.index.sequence_start,
-            self.colour_camera,
-            self.crop_margin,
-            self.crop_min_side,
-        )
+        self.boxes = self._boxes(self.index.skeleton)
+        # Augmented rows' crops: around the joints the camera still sees ("visible"), as a
+        # person detector would box them, or around every recorded joint ("recorded").
+        self.boxes_augmented = self.boxes
+        if crop_joints == "visible":
+            seen = self.index.skeleton.astype(np.float64)
+            rows = self.index.frame_rows[:, 1]
+            hidden = np.zeros(seen.shape[:2], dtype=bool)
+            hidden[rows >= 0] = self.index.occluded_joints(rows[rows >= 0])
+            seen[hidden] = np.nan
+            self.boxes_augmented = self._boxes(seen)
 
         self.prerendered = None
         self.data_root: Path | None = None
@@ -263,12 +278,25 @@ class OcclusionDataset(Dataset):
         rows = self.index.frame_rows[frames, int(self.index.augmented[row])]
         return rows, self._past.before[frame]
 
+    def _boxes(self, skeleton: np.ndarray) -> np.ndarray:
+        return self._boxes_of(skeleton, self.index.sequence_start)
+
+    def _boxes_of(self, skeleton: np.ndarray, sequence_start: np.ndarray) -> np.ndarray:
+        return _person_boxes(
+            skeleton,
+            sequence_start,
+            self.colour_camera,
+            self.crop_margin,
+            self.crop_min_side,
+        )
+
     def crop_for(self, row: int) -> CropPair:
         """The sample's colour and depth windows (jittered when ``crop_jitter`` > 0)."""
         rng = None
         if self.crop_jitter > 0:
             rng = np.random.default_rng([self.seed, int(row), self.epoch])
-        return self.crop_for_frame(int(self.index.row_frame[row]), rng)
+        augmented = bool(self.index.augmented[row])
+        return self.crop_for_frame(int(self.index.row_frame[row]), rng, augmented)
 
     def window_crops(self, row: int) -> list[CropPair]:
         """(H,) the windows of ``row``'s history frames: the sample's own for every frame
@@ -276,9 +304,25 @@ class OcclusionDataset(Dataset):
         window, _ = self.window(row)
         return window_crops(self.crop_anchor, int(row), window.tolist(), self.crop_for)
 
-    def crop_for_frame(self, frame: int, rng: np.random.Generator | None = None) -> CropPair:
-        """The windows around the person of dataset frame ``frame`` (jittered with ``rng``)."""
-        box = jittered(self.boxes[frame], rng, self.crop_jitter)
+    def crop_for_frame(
+        self, frame: int, rng: np.random.Generator | None = None, augmented: bool = False
+    ) -> CropPair:
+        """The windows around the person of dataset frame ``frame`` (jittered with ``rng``),
+        in its original or its augmented row."""
+        boxes = self.boxes_augmented if augmented else self.boxes
+        return self.crop_of_box(boxes[frame], rng)
+
+    def visible_boxes(self, frames: SequenceType[int], hidden: np.ndarray) -> np.ndarray:
+        """(H, 4) boxes of consecutive ``frames`` of one sequence around the joints that
+        ``hidden`` (H, J) leaves in view (the closed loop's live robot); a frame with none
+        keeps the box before it in the window (a centred square before any)."""
+        seen = self.index.skeleton[np.asarray(frames)].astype(np.float64)
+        seen[np.asarray(hidden, dtype=bool)] = np.nan
+        return self._boxes_of(seen, np.array([0]))
+
+    def crop_of_box(self, box: np.ndarray, rng: np.random.Generator | None = None) -> CropPair:
+        """The colour and depth windows of one box (:func:`hmpo.loaders.crop.person_boxes`)."""
+        box = jittered(box, rng, self.crop_jitter)
         return crop_pair(
             box, self.crop, self.colour_camera, self.depth_camera, self.depth_to_colour
         )

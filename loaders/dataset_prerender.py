@@ -48,6 +48,7 @@ def image_params(dataset: OcclusionDataset) -> dict:
         "crop_margin": dataset.crop_margin,
         "crop_min_side": dataset.crop_min_side,
         "crop_anchor": dataset.crop_anchor,
+        "crop_joints": dataset.crop_joints,
         "delta_timestamps": [round(float(d), 9) for d in dataset.delta_timestamps],
         "detail": dataset.detail,
         "camera_stream": dataset.camera_stream,

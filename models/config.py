@@ -35,6 +35,9 @@ class DataConfig:
     # "sample": every history frame in the current frame's crop; "frame": each in its own
     # (hmpo.loaders.dataset.OcclusionDataset, crop_anchor).
     crop_anchor: str = "sample"
+    # "recorded": crops box every recorded joint; "visible": on augmented rows only the joints
+    # the robot leaves in view (hmpo.loaders.dataset.OcclusionDataset, crop_joints).
+    crop_joints: str = "recorded"
 
 
 @dataclass

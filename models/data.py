@@ -54,6 +54,7 @@ def make_dataset(
         crop=data.crop,
         seed=data.seed,
         crop_anchor=data.crop_anchor,
+        crop_joints=data.crop_joints,
     )
 
 

@@ -43,7 +43,7 @@ import torch
 from torch import nn
 
 from hmpo.models.config import BackboneConfig, NetworkConfig
-from hmpo.models.pose import fill_unseen, last_seen, observed_mask
+from hmpo.models.pose import fill_unseen, follow_body, last_seen, observed_mask
 from hmpo.models.resnet import ResNet18, load_torchvision_weights
 from hmpo.models.variants import Variant
 
@@ -226,7 +226,8 @@ class HMPONet(nn.Module):
         self, batch: dict[str, torch.Tensor], image: torch.Tensor | None
     ) -> torch.Tensor | None:
         """(B, J, 3) the pose the prediction starts from, None without one: skeleton variants
-        the last measured position of each joint (never measured: the ``image`` pose of
+        the last measured position of each joint, moved with the body when it is stale
+        (:func:`hmpo.models.pose.follow_body`; never measured: the ``image`` pose of
         :meth:`image_pose`, else the mean pose placed on the seen joints); image variants the
         image pose."""
         if not self.variant.uses_skeleton:
@@ -234,6 +235,7 @@ class HMPONet(nn.Module):
         skel = batch["skeleton"].float()
         obs = observed_mask(skel, batch.get("skeleton_visible"), batch.get("history_pad"))
         pos, seen = last_seen(skel, obs)
+        pos = follow_body(pos, skel, obs)
         if image is None:
             return fill_unseen(pos, seen, self.mean_pose)
         # A joint the history never measured (the arm hides it): where the images put it.

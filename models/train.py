@@ -80,8 +80,9 @@ def _world() -> tuple[int, int]:
 
 # The meaning of the network's inputs; part of a run's config identity, so that a run trained
 # on inputs of another meaning is retrained, never reused. 2: ``crop_window`` in normalised
-# camera coordinates (1: in frame widths and heights).
-INPUT_FORMAT = 2
+# camera coordinates (1: in frame widths and heights); 3: skeleton variants start stale
+# joints where the body took them (hmpo.models.pose.follow_body), not where last seen.
+INPUT_FORMAT = 3
 
 
 def run_identity(config: Config, source: str, variant: str, fold: int) -> dict:

@@ -170,14 +170,17 @@ def test_tasks_are_seeded_held_out_and_recorded(world):
         assert np.isfinite(task.straight_separation_m)
 
 
-@pytest.mark.parametrize("crop_anchor", ["sample", "frame"])
-def test_the_head_cameras_window_is_the_datasets_sample(world, crop_anchor):
+@pytest.mark.parametrize(
+    "crop_anchor,crop_joints", [("sample", "recorded"), ("frame", "recorded"), ("frame", "visible")]
+)
+def test_the_head_cameras_window_is_the_datasets_sample(world, crop_anchor, crop_joints):
     # With the arm where the manifest has it at every history frame, the closed loop's
-    # network input for a frame is the Dataset's sample of that frame's augmented row.
+    # network input for a frame is the Dataset's sample of that frame's augmented row (with
+    # visible crops: boxed around the joints the live arm leaves in view).
     cfg = world["config"]
     ds = OcclusionDataset(
         world["manifests"], split="all", history=cfg.data.history, horizons=cfg.data.horizons,
-        crop=cfg.data.crop, augmented=True, crop_anchor=crop_anchor,
+        crop=cfg.data.crop, augmented=True, crop_anchor=crop_anchor, crop_joints=crop_joints,
     )  # fmt: skip
     ix, task = ds.index, world["tasks"][0]
     # Every joint planned: the trajectory's joint vector is the robot's whole configuration.

@@ -197,6 +197,33 @@ def test_crop_contains_the_person_in_view(ds, table):
         assert extent > 0.4 * S
 
 
+def test_visible_crops_box_only_the_joints_in_view(product, table):
+    visible = OcclusionDataset(product[1], split="all", crop_joints="visible")
+    recorded = OcclusionDataset(product[1], split="all")
+    states = np.asarray(table.column("joint_state").to_pylist())
+    moved = 0
+    for row in _occluded_rows(table):
+        hidden = states[row] == OCCLUDED
+        camera = recorded.colour_camera
+        pixels, z = camera.project(_skeleton(table, row).astype(np.float64))
+        seen = camera.contains(pixels) & (z > 0) & ~hidden
+        if not seen.any():
+            continue
+        u, v, side, depth = visible.boxes_augmented[visible.index.row_frame[row]]
+        # The box of the joints in view alone (margin 0.15 a side, at least 0.25 of the height).
+        lo, hi = pixels[seen].min(axis=0), pixels[seen].max(axis=0)
+        assert np.allclose([u, v], (lo + hi) / 2), row
+        assert np.isclose(side, max((hi - lo).max() * 1.3, 0.25 * camera.height)), row
+        assert np.isclose(depth, np.median(z[seen])), row
+        moved += not np.allclose([u, v], recorded.boxes[visible.index.row_frame[row]][:2])
+    assert moved > 0
+    # Original rows keep the recorded skeleton's crop.
+    for row in _rows(table, augmented=False)[:20]:
+        assert visible.crop_for(int(row)) == recorded.crop_for(int(row))
+    with pytest.raises(ValueError, match="crop_joints"):
+        OcclusionDataset(product[1], split="all", crop_joints="amodal")
+
+
 def test_depth_crop_covers_the_same_region(ds, product, table):
     # Original rows: the depth at each projected joint is the person's surface, near the joint.
     errors = []

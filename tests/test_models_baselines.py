@@ -11,7 +11,7 @@ import torch
 from hmpo.models.baselines import JointAngleEKF, SkeletonTree, constant_velocity, zero_velocity
 from hmpo.models.baselines.bone_tree import bone_basis, forward_kinematics
 from hmpo.models.config import EKFConfig
-from hmpo.models.pose import fill_unseen
+from hmpo.models.pose import fill_unseen, follow_body, last_seen
 from hmpo.skeletons import KINECT_V2
 from hmpo.testing.samples import STICK_FIGURE, SYNTHETIC_JOINTS
 
@@ -81,14 +81,36 @@ def test_zero_velocity_holds_last_seen_and_fills_unseen_from_mean_pose():
     mean_pose = template + 1.0  # any shape: only its relative layout is used
     pred = zero_velocity(hist, visible, None, HORIZONS, mean_pose)
     torch.testing.assert_close(pred[0, 0, 0], hist[0, 3, 0])
-    torch.testing.assert_close(pred[0, 0, 1], hist[0, 1, 1])
+    # The neck, last seen two frames ago, moved with the joints seen then and now: where the
+    # translating figure has it now (unmasked history).
+    now = _translating(template, (0.3, 0, 0), _times())[3]
+    torch.testing.assert_close(pred[0, 0, 1], now[1])
+    assert not torch.allclose(pred[0, 0, 1], hist[0, 1, 1])
     # Unseen head: the mean pose moved so that the seen joints' centroids coincide.
     seen = torch.tensor([True, True, False, True, True])
-    pos = torch.stack([hist[0, 3, 0], hist[0, 1, 1], torch.zeros(3), hist[0, 3, 3], hist[0, 3, 4]])
+    pos = torch.stack([hist[0, 3, 0], now[1], torch.zeros(3), hist[0, 3, 3], hist[0, 3, 4]])
     c_meas = pos[seen].mean(0)
     c_shape = mean_pose[seen].mean(0)
     torch.testing.assert_close(pred[0, 0, 2], mean_pose[2] - c_shape + c_meas)
     assert torch.equal(pred[0, 0], pred[0, 5])
+
+
+def test_follow_body_moves_stale_joints_by_the_co_measured_joints_only():
+    # Joint 0 seen at step 0 only; joints 1, 2 seen at steps 0 and 2 (now) and moved by
+    # (1, 0, 0) and (3, 0, 0); joint 3 seen at step 1 only, with no joint seen at 1 and now.
+    skel = torch.zeros(1, 3, 4, 3, dtype=torch.float64)
+    observed = torch.zeros(1, 3, 4, dtype=torch.bool)
+    skel[0, 0, :3] = torch.tensor([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    observed[0, 0, :3] = True
+    skel[0, 2, 1:3] = torch.tensor([[2.0, 0, 0], [5, 0, 0]])
+    observed[0, 2, 1:3] = True
+    skel[0, 1, 3] = torch.tensor([9.0, 9, 9])
+    observed[0, 1, 3] = True
+    pos, _ = last_seen(skel, observed)
+    moved = follow_body(pos, skel, observed)
+    torch.testing.assert_close(moved[0, 0], torch.tensor([2.0, 0, 0], dtype=torch.float64))
+    torch.testing.assert_close(moved[0, 1:3], skel[0, 2, 1:3])  # measured now: unchanged
+    torch.testing.assert_close(moved[0, 3], torch.tensor([9.0, 9, 9], dtype=torch.float64))
 
 
 def test_fill_unseen_without_any_measurement_returns_mean_pose():

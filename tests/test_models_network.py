@@ -218,7 +218,11 @@ def test_skeleton_variants_take_the_image_pose_only_where_nothing_was_measured()
         out = model(batch)
     first = out["joints"][:, 0]
     torch.testing.assert_close(first[:, 0], out["current_joints"][:, 0])
-    torch.testing.assert_close(first[:, 1], batch["skeleton"][:, -2, 1])
+    # Joint 1: where it was last measured, moved as the joints measured then and now moved.
+    both = batch["skeleton_visible"][:, -2] & batch["skeleton_visible"][:, -1]
+    step = batch["skeleton"][:, -1] - batch["skeleton"][:, -2]
+    shift = (step * both[..., None]).sum(1) / both.sum(1, keepdim=True)
+    torch.testing.assert_close(first[:, 1], batch["skeleton"][:, -2, 1] + shift)
     torch.testing.assert_close(first[:, 2:], batch["skeleton"][:, -1, 2:])
 
 

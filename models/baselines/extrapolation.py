@@ -5,7 +5,8 @@ missing and padded frames are skipped, as a tracker that lost the joint
 would). Joints never measured in the history get the mean pose moved onto the
 measured ones (:func:`hmpo.models.pose.fill_unseen`).
 
-* zero velocity: every future position is the last measured one;
+* zero velocity: every future position is the last measured one (for a joint hidden now,
+  moved as the joints measured then and now moved since: :func:`hmpo.models.pose.follow_body`);
 * constant velocity: a least-squares line through the measured positions
   against time, evaluated at each horizon; a joint in uniform motion is
   predicted exactly, and a joint measured once falls back to zero velocity.
@@ -23,7 +24,7 @@ from collections.abc import Sequence
 
 import torch
 
-from hmpo.models.pose import fill_unseen, last_seen, observed_mask
+from hmpo.models.pose import fill_unseen, follow_body, last_seen, observed_mask
 
 
 def _times(h: int, dt: float, like: torch.Tensor) -> torch.Tensor:
@@ -60,10 +61,12 @@ def zero_velocity(
     horizons: Sequence[float],
     mean_pose: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """(B, H, J, 3) history -> (B, K, J, 3): last measured positions held still."""
+    """(B, H, J, 3) history -> (B, K, J, 3): last measured positions held still (a joint
+    hidden now where it was last seen, moved as the body moved since: :func:`follow_body`)."""
     skel = skeleton.double()
     obs = observed_mask(skel, visible, history_pad)
     pos, seen = last_seen(skel, obs)
+    pos = follow_body(pos, skel, obs)
     pos = fill_unseen(pos, seen, None if mean_pose is None else mean_pose.double())
     return pos[:, None].expand(-1, len(horizons), -1, -1).clone()
 
