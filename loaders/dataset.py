@@ -42,6 +42,10 @@ frame, so the person's motion inside the window shows in the images; ``"frame"``
 history frame around its own skeleton, so a frame's crop is the same in every sample that
 holds it (what lets frozen features be computed once per frame, :mod:`hmpo.models.features`), and
 the motion is in ``crop_window`` and the skeleton instead.
+``crop_joints="recorded"`` (default) boxes every recorded joint, also those the robot hides
+(the datasets' skeletons are amodal); ``"visible"`` boxes an augmented row around the joints
+the robot leaves in view, as a person detector on the overlaid image would (a frame with none
+keeps the box before it in its sequence).
 ``crop_jitter`` > 0 moves and scales it, seeded by ``(seed, row, epoch)`` (:meth:`set_epoch`);
 without jitter a sample does not depend on the epoch, the worker or the order of access.
 
