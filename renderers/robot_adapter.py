@@ -5,9 +5,10 @@ Three levels of detail (``detail``):
 - ``"low"``: ``robot.render_meshes(simplified=True)``, the robot module's low-poly set
   (about 13k triangles). Fastest; its silhouette is off by up to half a 1 cm clustering cell,
   which costs mask IoU on small, distant arms (worst case about 0.96 against the full meshes).
-- ``"fine"`` (default): the full meshes re-clustered on a ``FINE_CELL_M`` grid with
-  :func:`hmpo.robot.simplify.cluster_simplify` (about 71k triangles, sub-pixel at the head
-  camera's distances: worst IoU about 0.996).
+- ``"fine"`` (default): the full meshes re-clustered on a ``FINE_CELL_M`` (2 mm) grid with
+  :func:`hmpo.robot.simplify.cluster_simplify` (the Fetch's 71k triangles, sub-pixel at the
+  head camera's distances: worst IoU about 0.996); a robot's spec may set its own cell
+  (``render.cell_m``: the Panda's dense visual meshes, all in view of its external camera).
 - ``"full"``: ``robot.render_meshes(simplified=False)``, the shipped meshes (125k
   triangles): the same pixels as TinyRenderer, about twice the cost of ``"low"``.
 
@@ -60,14 +61,20 @@ def _source(robot, detail: str):
     return robot.render_meshes(simplified=detail == "low")
 
 
-def _build(source, detail: str, cull_back_faces: bool) -> list[MeshPart]:
+def fine_cell_m(robot) -> float:
+    """The clustering cell of ``robot``'s ``"fine"`` meshes: its spec's ``render.cell_m``, else
+    ``FINE_CELL_M``."""
+    return float(getattr(robot, "render_cell_m", None) or FINE_CELL_M)
+
+
+def _build(source, detail: str, cull_back_faces: bool, cell_m: float) -> list[MeshPart]:
     parts = []
     for m in source:
         vertices, faces = np.asarray(m.vertices), np.asarray(m.faces)
         if detail == "fine":
             from hmpo.robot.simplify import cluster_simplify
 
-            vertices, faces = cluster_simplify(vertices, faces, FINE_CELL_M)
+            vertices, faces = cluster_simplify(vertices, faces, cell_m)
         parts.append(
             MeshPart(
                 vertices=np.asarray(vertices, np.float32),
@@ -81,8 +88,8 @@ def _build(source, detail: str, cull_back_faces: bool) -> list[MeshPart]:
     return parts
 
 
-def _key(source, detail: str, cull_back_faces: bool) -> str:
-    h = hashlib.sha256(f"{CODE_VERSION}|{detail}|{FINE_CELL_M}|{cull_back_faces}".encode())
+def _key(source, detail: str, cull_back_faces: bool, cell_m: float) -> str:
+    h = hashlib.sha256(f"{CODE_VERSION}|{detail}|{cell_m}|{cull_back_faces}".encode())
     for m in source:
         h.update(f"|{m.link}|{int(m.link_index)}|".encode())
         for array in (m.vertices, m.faces, m.color):
@@ -121,8 +128,8 @@ def robot_parts(robot, detail: str = "fine", cull_back_faces: bool = True) -> li
     try:
         from hmpo.robot.cache import cache_root
     except ImportError:  # a duck-typed robot without the hmpo cache: build every time
-        return _build(source, detail, cull_back_faces)
-    key = _key(source, detail, cull_back_faces)
+        return _build(source, detail, cull_back_faces, fine_cell_m(robot))
+    key = _key(source, detail, cull_back_faces, fine_cell_m(robot))
     path = (
         cache_root(getattr(robot, "cache_dir", None))
         / "robot"
@@ -133,7 +140,7 @@ def robot_parts(robot, detail: str = "fine", cull_back_faces: bool = True) -> li
             return _decode(path.read_bytes())
         except (OSError, ValueError, KeyError):
             pass  # a damaged entry is rebuilt below
-    parts = _build(source, detail, cull_back_faces)
+    parts = _build(source, detail, cull_back_faces, fine_cell_m(robot))
     try:
         atomic_write_bytes(path, _encode(parts))
     except OSError:

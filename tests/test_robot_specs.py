@@ -227,6 +227,9 @@ def test_other_wrong_fields_are_named(tmp_path):
         tmp_path, "panda", (r'^    "panda_link7", "panda_link8", ', '    "panda_link7", ')
     )
     _fails(static, "links.planner", "'panda_link8' moves with joints.chain")
+    coarse = _spec_file(tmp_path, "panda", (r"^cell_m = 0.008", "cell_m = 0.5"))
+    with pytest.raises(SpecError, match=r"panda\.toml: render\.cell_m: must be a length"):
+        load_spec(coarse)
     no_camera = _spec_file(tmp_path, "panda", (r"^mount = .*$", ""))
     with pytest.raises(SpecError, match=r"panda\.toml: camera: give exactly one"):
         load_spec(no_camera)
@@ -264,6 +267,16 @@ def test_renderer_matches_tinyrenderer(robot):
             assert labels >= 0.99
     finally:
         reference.close()
+
+
+def test_the_specs_render_cell_sets_the_fine_meshes():
+    from hmpo.renderers.robot_adapter import FINE_CELL_M, fine_cell_m, robot_parts
+
+    panda = load_robot("panda")
+    assert fine_cell_m(panda) == 0.008 and fine_cell_m(load_fetch()) == FINE_CELL_M
+    coarse = sum(len(p.faces) for p in robot_parts(panda, "fine"))
+    full = sum(len(p.faces) for p in robot_parts(panda, "full"))
+    assert coarse < 0.4 * full
 
 
 def test_render_meshes_are_cached_per_robot(robot, tmp_path):

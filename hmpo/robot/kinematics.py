@@ -272,6 +272,7 @@ class RobotModel:
         self.end_effector: str = spec.end_effector
         self.planner_links: tuple[str, ...] = spec.planner_links
         self.render_detail: str = spec.render_detail
+        self.render_cell_m: float | None = spec.render_cell_m
         # Links with geometry, the camera's and the end effector's, and what they hang from.
         wanted = {self.camera_link, self.end_effector}
         keep = set()

@@ -75,6 +75,8 @@ class RobotSpec:
     planner_links: tuple[str, ...]
     end_effector: str
     render_detail: str
+    # The clustering cell of the "fine" render meshes (m); None: the renderer's default.
+    render_cell_m: float | None = None
     text: str = field(repr=False, default="")  # the file's bytes as text (hashed into info)
 
     def error(self, field_name: str, message: str) -> SpecError:
@@ -98,7 +100,7 @@ _ALLOWED: dict[str, tuple[str, ...]] = {
     "camera.mount": ("xyz", "rpy", "look_at"),
     "joints": ("moving", "chain", "held", "default", "continuous_bound"),
     "links": ("planner", "end_effector"),
-    "render": ("detail",),
+    "render": ("detail", "cell_m"),
 }
 
 
@@ -222,13 +224,18 @@ def parse_spec(text: str, source: str, folder: Path | None = None) -> RobotSpec:
     detail = render.get("detail", "fine")
     if detail not in RENDER_DETAILS:
         raise SpecError(source, "render.detail", f"must be one of {RENDER_DETAILS}")
+    cell_m = render.get("cell_m")
+    if cell_m is not None:
+        cell_m = _number(cell_m, "render.cell_m", source)
+        if not 0 < cell_m <= 0.05:
+            raise SpecError(source, "render.cell_m", "must be a length in (0, 0.05] m")
 
     return RobotSpec(
         name=name, source=source, folder=folder, files=files, package_root=package_root,
         root=root, note=note, camera_link=link, camera_mount=mount, camera_axes=axes,
         camera_streams=streams, moving=moving, chain=chain, held=held, default=default,
         continuous_bound=bound, planner_links=planner, end_effector=end_effector,
-        render_detail=detail, text=text,
+        render_detail=detail, render_cell_m=cell_m, text=text,
     )  # fmt: skip
 
 
