@@ -69,6 +69,20 @@ def dataset_name(source: str) -> str:
         return path.name
 
 
+def run_name(source: str) -> str:
+    """The runs folder of a source: its dataset, with the robot when that is not the Fetch
+    (``demo-panda``), so that products of one dataset made with two robots never share
+    trained runs."""
+    name = dataset_name(source)
+    if is_synthetic(source):
+        return name
+    try:
+        robot = ManifestInfo.load(Path(source)).robot.name
+    except (OSError, ValueError):
+        return name
+    return name if robot in ("", "fetch") else f"{name}-{robot}"
+
+
 def source_digest(source: str) -> str:
     """Identity of a source's content, for caches: the manifest's info.json, less where the
     raw dataset lies (``root``): the same product in another clone is the same data."""

@@ -14,7 +14,7 @@ import torch
 
 from hmpo.models.checkpoint import CHECKPOINT, load_checkpoint
 from hmpo.models.config import Config
-from hmpo.models.data import dataset_name
+from hmpo.models.data import run_name
 from hmpo.models.factory import build_model
 from hmpo.models.features import encoder_digest
 from hmpo.models.network import HMPONet
@@ -26,9 +26,10 @@ def default_out(
     config: Config, source: str, variant: str, fold: int, root: str | os.PathLike | None = None
 ) -> Path:
     """The run directory of one variant and fold: ``<root>/<config>/<dataset>/<variant>/fold<k>``
-    (``root`` default :data:`TRAIN_ROOT`)."""
+    (``root`` default :data:`TRAIN_ROOT`; ``<dataset>`` names the robot too when it is not the
+    Fetch, :func:`~hmpo.models.data.run_name`)."""
     root = TRAIN_ROOT if root is None else Path(root)
-    return root / config.name / dataset_name(source) / variant / f"fold{fold}"
+    return root / config.name / run_name(source) / variant / f"fold{fold}"
 
 
 def load_trained(out_dir: str | os.PathLike, config: Config, variant: str) -> HMPONet:

@@ -25,6 +25,7 @@ from hmpo.pipeline.motion import (
     Workspace,
 )
 from hmpo.pipeline.runner import run_job
+from hmpo.pipeline.spec import JobSpec
 from hmpo.planner.scenes import FETCH_PIVOT_HEIGHT, FETCH_REACH, SceneParams
 from hmpo.robot import load_fetch, load_robot
 
@@ -78,6 +79,22 @@ def test_robot_q_has_the_robots_length_and_info_names_the_robot(product):
     # The stages record which robot they ran with (a new robot redoes them).
     assert info["stages"]["robot"]["params"]["robot"] == name
     assert info["stages"]["robot"]["params"]["motion"]["clear_region"] is None
+
+
+def test_trained_runs_of_another_robot_live_apart(product, raw, tmp_path):
+    from hmpo.models.config import load_config
+    from hmpo.models.loading import default_out
+
+    name, out = product
+    config = load_config("tiny")
+    fetch = tmp_path / "fetch"
+    assert run_job(JobSpec("demo", str(raw), str(fetch)), executor="serial").ok
+    ours = default_out(config, str(out), "hmpo", 0, tmp_path)
+    assert ours == tmp_path / "tiny" / f"demo-{name}" / "hmpo" / "fold0"
+    assert (
+        default_out(config, str(fetch), "hmpo", 0, tmp_path)
+        == ours.parents[2] / "demo" / "hmpo" / "fold0"
+    )
 
 
 def test_the_arm_moves_and_hides_part_of_the_person(product):
