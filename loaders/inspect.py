@@ -16,9 +16,11 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from hmpo.camera import PinholeCamera
 from hmpo.command import READER_KEYS, add_set_option
 from hmpo.formatting import format_number
 from hmpo.loaders.base import get_reader, reader_names
+from hmpo.loaders.formats.common import CAMERAS_FILE
 from hmpo.loaders.motion import MOVING_SPEED, motion_statistics
 from hmpo.loaders.sequence import Sequence
 
@@ -69,12 +71,22 @@ def _totals(entries: list[dict]) -> dict:
     }
 
 
-def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params) -> dict:
+def inspect_dataset(
+    name: str,
+    root: str | Path,
+    motion: bool = False,
+    cameras: bool = False,
+    write_cameras: bool = False,
+    **params,
+) -> dict:
     """Read every sequence of dataset ``name`` at ``root``; per-sequence entries and totals.
 
     Never raises for a bad file: a sequence that fails has ``error`` set, and a
     dataset that cannot be opened has the report's ``error`` set. ``motion`` adds
-    ``motion``: the motion statistics of the sequences that could be read.
+    ``motion``: the motion statistics of the sequences that could be read. ``cameras`` adds
+    ``cameras``: the colour and depth cameras fitted to the joints' recorded pixels (readers
+    whose files hold them: NTU); ``write_cameras`` then makes the pooled fit the root's
+    cameras (``hmpo_cameras.json``).
     """
     report: dict = {
         "dataset": name,
@@ -97,6 +109,13 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
                 f"(expected {reader.layout or 'its layout'}; is --dataset right?)"
             )
     read = []
+    fitter = None
+    if (cameras or write_cameras) and names:
+        fitter = getattr(reader, "camera_fitter", lambda: None)()
+        if fitter is None:
+            report["warnings"].append(
+                {"message": f"{name} files hold no joint pixels: no cameras to fit"}
+            )
     for seq_name in names:
         try:
             seq = reader.read_sequence(seq_name)
@@ -106,10 +125,12 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
         else:
             if motion:
                 read.append(seq)
+            if fitter is not None:
+                fitter.add(seq)
         report["sequences"].append(entry)
     if names:
         try:
-            report["warnings"] = reader.dataset_warnings()
+            report["warnings"] = reader.dataset_warnings() + report["warnings"]
         except Exception:  # a strict reader's error is already on every sequence
             pass
         # A reader may add lines of its own (NTU: clips per split, bodies, clip quarantine).
@@ -117,6 +138,18 @@ def inspect_dataset(name: str, root: str | Path, motion: bool = False, **params)
         if callable(summarise):
             report["summary"] = summarise(report["sequences"])
     report["totals"] = _totals(report["sequences"])
+    if fitter is not None:
+        report["cameras"] = fitter.result(reader)
+        pooled = report["cameras"].get("pooled", {})
+        if write_cameras:
+            if "camera" in pooled.get("colour", {}) and "camera" in pooled.get("depth", {}):
+                reader.write_cameras(
+                    PinholeCamera.from_dict(pooled["colour"]["camera"]),
+                    PinholeCamera.from_dict(pooled["depth"]["camera"]),
+                )
+                report["cameras"]["written"] = str(Path(root) / CAMERAS_FILE)
+            else:
+                report["warnings"].append({"message": "no camera fit to write"})
     if motion:
         stats = motion_statistics(read)
         report["motion"] = stats.figures() | {"frame_pairs": stats.frame_pairs}
@@ -166,6 +199,12 @@ def format_inspection(report: dict) -> str:
         where = f"{q['file']}:{q['line']}" if q["line"] is not None else q["file"]
         lines.append(f"  {where} frame {q['frame']}: {q['reason']} ({q['detail']})")
     lines += report.get("summary", [])
+    if "cameras" in report:
+        from hmpo.loaders.formats.ntu_cameras import format_fit
+
+        lines += format_fit(report["cameras"])
+        if "written" in report["cameras"]:
+            lines.append(f"  wrote the pooled fit to {report['cameras']['written']}")
     if "motion" in report:
         lines.append(format_motion(report["motion"]))
     return "\n".join(lines)
@@ -207,13 +246,30 @@ def main(argv: list[str] | None = None) -> int:
         renamed=("--param",),
     )
     parser.add_argument(
+        "--cameras",
+        action="store_true",
+        help="fit the colour and depth cameras to the joints' recorded pixels (NTU)",
+    )
+    parser.add_argument(
+        "--write-cameras",
+        action="store_true",
+        help="and write the fit to the root's hmpo_cameras.json, which the reader then uses",
+    )
+    parser.add_argument(
         "--verify-images",
         action="store_true",
         help="decode every image fully (default: cheap header checks)",
     )
     args = parser.parse_args(argv)
     params = dict(args.set) | ({"verify_images": True} if args.verify_images else {})
-    report = inspect_dataset(args.dataset, args.root, motion=args.motion, **params)
+    report = inspect_dataset(
+        args.dataset,
+        args.root,
+        motion=args.motion,
+        cameras=args.cameras,
+        write_cameras=args.write_cameras,
+        **params,
+    )
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:

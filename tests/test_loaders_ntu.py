@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hmpo.action_kinds import ActionKinds
+from hmpo.camera import PinholeCamera
 from hmpo.loaders import get_reader
 from hmpo.loaders.formats.ntu import NTU_COLOUR, NTU_DEPTH, parse_skeleton_text, skeleton_file
 from hmpo.loaders.formats.ntu_labels import (
@@ -438,3 +439,37 @@ def test_an_official_protocol_becomes_the_products_folds(dataset, tmp_path):
     assert folds == {ONE: 0, TWO: 1, NEW: 1}
     with pytest.raises(ValueError, match="split must be one of xsub60, xview60"):
         get_reader("ntu", root, split="xsub")
+
+
+def test_cameras_fitted_to_the_joint_pixels_become_the_roots_cameras(tmp_path):
+    # A copy whose Kinect differs from the reader's defaults (no override file beside it).
+    colour = PinholeCamera(1920, 1080, 1050.0, 1060.0, 975.0, 528.0).scaled(1 / 10)
+    depth = PinholeCamera(512, 424, 362.0, 363.0, 259.0, 208.0).scaled(1 / 4)
+    writer = NtuWriter(tmp_path, colour, depth)
+    for i, name in enumerate((ONE, TWO, NEW)):
+        writer.write_clip(name, _sequence(name, i))
+    writer.finish()
+    (tmp_path / "hmpo_cameras.json").unlink()
+    assert get_reader("ntu", tmp_path).colour_camera == NTU_COLOUR
+    report = inspect_dataset("ntu", tmp_path, cameras=True)
+    fits = report["cameras"]
+    assert set(fits["by_camera"]) == {"C001", "C002", "C003"}
+    pooled = fits["pooled"]
+    for stream, truth in (("colour", colour), ("depth", depth)):
+        got = PinholeCamera.from_dict(pooled[stream]["camera"])
+        # The skeleton file's pixels carry 6 decimals, at a tenth of the resolution.
+        for key in ("fx", "fy", "cx", "cy"):
+            assert abs(getattr(got, key) - getattr(truth, key)) < 0.05, (stream, key)
+        assert pooled[stream]["rms_px"] < 0.01
+        assert pooled[f"{stream}_default_rms_px"] > 1.0
+    text = format_inspection(report)
+    assert "pooled colour: fx 105.0 fy 106.0" in text and "the reader's camera" in text
+    report = inspect_dataset("ntu", tmp_path, write_cameras=True)
+    assert report["cameras"]["written"] == str(tmp_path / "hmpo_cameras.json")
+    reader = get_reader("ntu", tmp_path)
+    assert abs(reader.colour_camera.fx - colour.fx) < 0.05
+    assert abs(reader.depth_camera.cx - depth.cx) < 0.05
+    # Readers whose files hold no joint pixels say so instead.
+    build_watchnpatch(tmp_path / "wnp", images=False, n=3)
+    other = inspect_dataset("watchnpatch", tmp_path / "wnp", cameras=True)
+    assert "no joint pixels" in str(other["warnings"]) and "cameras" not in other

@@ -36,6 +36,7 @@ from hmpo.loaders.formats.common import (
     parse_number_lines,
     read_cameras,
     read_text,
+    write_cameras,
 )
 from hmpo.loaders.formats.frame_checks import (
     coordinate_detail,
@@ -545,6 +546,17 @@ class NtuReader(KinectReader):
             for protocol, side in parse_clip_name(name).splits().items():  # type: ignore[union-attr]
                 out[protocol][side].append(name)
         return {p: sides for p, sides in out.items() if sides["train"] or sides["test"]}
+
+    def camera_fitter(self):
+        """A :class:`~hmpo.loaders.formats.ntu_cameras.CameraFitter` for ``hmpo inspect
+        --cameras``: the cameras fitted to the clips' own joint pixels."""
+        from hmpo.loaders.formats.ntu_cameras import CameraFitter
+
+        return CameraFitter()
+
+    def write_cameras(self, colour: PinholeCamera, depth: PinholeCamera) -> None:
+        """Make ``colour`` and ``depth`` this root's cameras (``hmpo_cameras.json``)."""
+        write_cameras(self.root, colour, depth, NTU_COLOUR, NTU_DEPTH)
 
     def summarise(self, entries: list[dict]) -> list[str]:
         """Lines for ``hmpo inspect`` from its per-clip entries: clips per split, bodies per
