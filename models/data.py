@@ -111,6 +111,17 @@ def sample_folds(dataset: Dataset) -> np.ndarray:
     return np.asarray(dataset.index.fold)[np.asarray(dataset.rows)]
 
 
+def sample_sequences(dataset: Dataset) -> np.ndarray | None:
+    """(len,) the sequence (its position in the product) of every sample, None for a dataset
+    without a manifest index (synthetic)."""
+    index = getattr(dataset, "index", None)
+    rows = getattr(dataset, "rows", None)
+    if index is None or rows is None:
+        return None
+    frames = np.asarray(index.row_frame)[np.asarray(rows)]
+    return np.searchsorted(np.asarray(index.sequence_start), frames, side="right") - 1
+
+
 def history_dt(dataset: Dataset) -> float:
     """Seconds between consecutive history frames."""
     dt = getattr(dataset, "history_dt", None)

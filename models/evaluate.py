@@ -19,6 +19,7 @@ features, the linear feature probes of :mod:`hmpo.models.probe`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -28,6 +29,7 @@ import numpy as np
 import torch
 
 from hmpo.command import add_set_option
+from hmpo.manifests import ManifestInfo
 from hmpo.models.ablation import blank_features, blanked_batches, blanked_summary
 from hmpo.models.baselines import (
     BASELINES,
@@ -39,7 +41,7 @@ from hmpo.models.baselines import (
 )
 from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_device
 from hmpo.models.config import Config, load_config
-from hmpo.models.data import dataset_name, make_dataset
+from hmpo.models.data import dataset_name, is_synthetic, make_dataset
 from hmpo.models.factory import build_encoder
 from hmpo.models.features import DEFAULT_CACHE, SampleStore
 from hmpo.models.goals import goals, goals_table
@@ -109,14 +111,30 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
     }
 
 
+# A lone training fold (an official split's) is tuned over this many groups of its sequences.
+INNER_GROUPS = 5
+
+
 def training_folds(store: SampleStore, fold: int) -> dict[int, dict[str, torch.Tensor]]:
     """The samples of every fold but ``fold``, by fold, without image features: all that the
-    tuning of the baselines evaluated on ``fold`` may see."""
-    return {
-        int(f): store.batch(np.flatnonzero(store.folds == f), ())
-        for f in np.unique(store.folds)
-        if f != fold
-    }
+    tuning of the baselines evaluated on ``fold`` may see.
+
+    A product with a single training fold (an official split: test 0, train 1) has nothing
+    to hold out in turn, so that fold's sequences are dealt into ``INNER_GROUPS`` groups
+    (every ``INNER_GROUPS``-th sequence; a lone sequence into consecutive stretches; keys
+    ``100 f + g``): still nothing but training data.
+    """
+    others = [int(f) for f in np.unique(store.folds) if f != fold]
+    if len(others) == 1 and store.sequences is not None:
+        (only,) = others
+        idx = np.flatnonzero(store.folds == only)
+        order = {s: i for i, s in enumerate(np.unique(store.sequences[idx]))}
+        if len(order) >= 2:
+            groups = np.array([order[s] for s in store.sequences[idx]]) % INNER_GROUPS
+        else:  # one sequence: consecutive stretches of it
+            groups = np.arange(len(idx)) * INNER_GROUPS // max(len(idx), 1)
+        return {100 * only + int(g): store.batch(idx[groups == g], ()) for g in np.unique(groups)}
+    return {f: store.batch(np.flatnonzero(store.folds == f), ()) for f in others}
 
 
 def tune_baselines(
@@ -426,6 +444,17 @@ def _blanked(pool: _Pool, channels: tuple[str, ...], horizons) -> dict:
     return out
 
 
+def official_split(source: str) -> str | None:
+    """The official split a product's folds follow (``xsub60``, ...), None for k folds."""
+    if is_synthetic(source):
+        return None
+    try:
+        method = ManifestInfo.load(Path(source)).folds.method or ""
+    except (OSError, ValueError):
+        return None
+    return method.split(":", 1)[1] if method.startswith("official:") else None
+
+
 def evaluate(
     sources: list[str],
     config: Config,
@@ -440,11 +469,22 @@ def evaluate(
     if config.train.threads:
         torch.set_num_threads(int(config.train.threads))
     folds = list(config.eval.folds)
-    protocol = (
-        "5-fold cross-validation (the paper's protocol)"
-        if folds == list(range(5))
-        else (f"folds {folds} of 5 only (fewer than the paper's 5-fold protocol)")
-    )
+    splits = [official_split(s) for s in sources]
+    official = sorted({m for m in splits if m is not None})
+    if official and None in splits:
+        raise ValueError("evaluate a product with an official split on its own, not with others")
+    if official:
+        # An official split's product has a test fold 0 and a training fold 1, nothing else:
+        # any other fold would be tested on training data.
+        asked, folds = folds, [0]
+        config = dataclasses.replace(config, eval=dataclasses.replace(config.eval, folds=folds))
+        protocol = f"the official split {', '.join(official)}: trained on fold 1, tested on fold 0"
+        if asked != folds:
+            protocol += f" (eval.folds {asked} ignored)"
+    elif folds == list(range(5)):
+        protocol = "5-fold cross-validation (the paper's protocol)"
+    else:
+        protocol = f"folds {folds} of 5 only (fewer than the paper's 5-fold protocol)"
     log(f"eval: config {config.name}: {protocol}")
     results = {
         "config": config.name,

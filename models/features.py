@@ -37,6 +37,7 @@ from hmpo.models.data import (
     is_synthetic,
     make_dataset,
     sample_folds,
+    sample_sequences,
     source_digest,
 )
 from hmpo.models.network import ImageEncoder
@@ -44,8 +45,9 @@ from hmpo.models.pretrain import check_disjoint, load_pretrained
 
 # Where training, evaluation and the closed loop keep the cache unless told otherwise.
 DEFAULT_CACHE = Path("runs/cache/features")
-# Part of the cache key: a store written with other META_KEYS is not read back.
-STORE_VERSION = 4
+# Part of the cache key: a store written with other META_KEYS is not read back (5: per-sample
+# sequences in its info).
+STORE_VERSION = 5
 META_KEYS = (
     "skeleton",
     "skeleton_visible",
@@ -102,6 +104,8 @@ class SampleStore:
         self.features = features
         self.info = info
         self.folds = np.asarray(info["folds"])
+        sequences = info.get("sequences")
+        self.sequences = None if sequences is None else np.asarray(sequences)
         self.classes = list(info["classes"])
         self.n_joints = int(info["n_joints"])
         self.history_dt = float(info["history_dt"])
@@ -242,9 +246,12 @@ class SampleStore:
 
     @staticmethod
     def _write(ds, source, meta, feats, meta_path, paths) -> None:
+        sequences = sample_sequences(ds)
         info = {
             "source": str(source),
             "folds": sample_folds(ds).tolist(),
+            # Per sample its sequence, for inner splits of a lone training fold (tuning).
+            "sequences": None if sequences is None else sequences.tolist(),
             "classes": list(ds.classes),
             "n_joints": int(ds.n_joints),
             "history_dt": history_dt(ds),

@@ -434,6 +434,16 @@ def test_an_official_protocol_becomes_the_products_folds(dataset, tmp_path):
     info = json.loads((tmp_path / "xsub" / "info.json").read_text())
     assert info["folds"]["method"] == "official:xsub60"
     assert info["folds"]["assignment"] == {ONE: 0, TWO: 1}
+    # hmpo eval tests on fold 0 after training on fold 1 (not 5 folds), and tunes the
+    # baselines inside the training fold (its one sequence in stretches).
+    from hmpo.models.config import load_config
+    from hmpo.models.evaluate import evaluate
+
+    config = load_config("tiny", {"eval.variants": [], "tuning.max_samples": 40})
+    results = evaluate([str(tmp_path / "xsub")], config, tmp_path / "eval", log=lambda *a: None)
+    assert results["folds"] == [0] and "official split xsub60" in results["protocol"]
+    tuned = results["datasets"]["ntu"]["models"]["ekf_tuned"]["tuned_by_fold"]
+    assert [list(t["training_folds"]) for t in tuned] == [[100, 101, 102, 103, 104]]
     # Cross-setup of NTU 120 holds all three: setups 1 (test), 2 and 18 (training).
     folds = get_reader("ntu", root, split="xset120").official_folds()[1]
     assert folds == {ONE: 0, TWO: 1, NEW: 1}

@@ -164,6 +164,32 @@ def _hold_still(store: SampleStore, idx: np.ndarray) -> None:
     store.meta["future_joints"][torch.as_tensor(idx)] = held.to(store.meta["future_joints"].dtype)
 
 
+def test_a_lone_training_fold_is_tuned_over_groups_of_its_sequences(tmp_path):
+    # An official split's product: test fold 0, one training fold 1, twelve sequences.
+    config, store = _store(tmp_path)
+    n = len(store.folds)
+    store.folds = np.where(np.arange(n) < n // 3, 0, 1)
+    store.sequences = np.arange(n) // 5
+    folds = training_folds(store, 0)
+    assert sorted(folds) == [100, 101, 102, 103, 104]
+    seen = [set(store.sequences[np.isin(store.meta["index"].numpy(), b["index"].numpy())])
+            for b in folds.values()]  # fmt: skip
+    assert sum(len(s) for s in seen) == len(set().union(*seen))  # no sequence in two groups
+    assert all(
+        store.folds[
+            store.meta["index"].numpy()[np.isin(store.meta["index"].numpy(), b["index"].numpy())]
+        ].min()
+        == 1
+        for b in folds.values()
+    )
+    tuned = tune_baselines(store, 0, config, TREE)
+    assert tuned["ekf_tuned"].training_folds == (100, 101, 102, 103, 104)
+    # Without the sequences (an old cache) the lone fold cannot be tuned, and says why.
+    store.sequences = None
+    with pytest.raises(ValueError, match="at least two training folds"):
+        tune_baselines(store, 0, config, TREE)
+
+
 def test_tuning_never_reads_the_held_out_fold(tmp_path):
     config, store = _store(tmp_path)
     assert sorted(training_folds(store, 0)) == [1, 2, 3, 4]
