@@ -21,6 +21,7 @@ from hmpo.command import Interrupted
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("hmpo.loaders.inspect:main", "print what a reader sees in a raw dataset"),
     "demo-data": ("hmpo.demo.build:main", "build the embedded demo dataset"),
+    "demo-ntu": ("hmpo.demo.ntu_copy:main", "write the demo dataset again as NTU RGB+D clips"),
     "demo": ("hmpo.demo_run:main", "run the demo end to end on the embedded dataset"),
     "augment": ("hmpo.pipeline.augment_command:main", "build an augmented dataset's manifests"),
     "train": ("hmpo.models.subcommands:train_main", "train one predictor variant on one fold"),

@@ -2,7 +2,8 @@
 
 The chain so far: build the demo dataset (skipped when already built with the
 same parameters), read every sequence back through the real Watch-n-Patch
-reader and print what it sees, then augment it with the virtual Fetch into
+reader and print what it sees, write it again as NTU RGB+D clips and read those
+through the real NTU reader (cameras fitted to the clips' joint pixels), then augment it with the virtual Fetch into
 Parquet manifests (skipped per sequence when up to date) and draw a contact
 sheet of augmented frames, then train and evaluate every predictor variant
 and baseline with the CPU-sized ``demo`` config (5 folds; features of the
@@ -21,6 +22,7 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hmpo demo", description=__doc__)
     parser.add_argument("--root", type=Path, default=Path("data/demo"))
+    parser.add_argument("--ntu", type=Path, default=Path("data/demo_ntu"), help="its NTU copy")
     parser.add_argument("--manifests", type=Path, default=Path("data/manifests/demo"))
     parser.add_argument("--runs", type=Path, default=Path("runs/demo"))
     parser.add_argument("--workers", type=int, default=2)
@@ -29,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from hmpo.closedloop.plan_eval_command import main as plan_eval_main
     from hmpo.demo.build import main as build_main
+    from hmpo.demo.ntu_copy import main as ntu_copy_main
     from hmpo.demo_report import write_demo_report
     from hmpo.loaders.inspect import main as inspect_main
     from hmpo.models.subcommands import eval_main
@@ -37,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     steps = [
         (build_main, ["--root", str(args.root), "--workers", str(args.workers)]),
         (inspect_main, ["--dataset", "demo", "--root", str(args.root)]),
+        (ntu_copy_main, ["--root", str(args.root), "--out", str(args.ntu)]),
+        (inspect_main, ["--dataset", "ntu", "--root", str(args.ntu), "--cameras"]),
         (
             augment_main,
             [

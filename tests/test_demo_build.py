@@ -165,3 +165,30 @@ def test_sequence_names_follow_watchnpatch():
     assert build.split_test_names(10) == ["data_00-00-09", "data_00-00-10"]
     assert build.split_test_names(1) == []
     assert os.path.basename(str(build.DEFAULT_ROOT)) == "demo"
+
+
+def test_the_ntu_copy_reads_back_through_the_ntu_reader(built, tmp_path, capsys):
+    from hmpo.demo.ntu_copy import build_ntu_copy, main
+    from hmpo.loaders.formats.video import video_available
+
+    out = tmp_path / "ntu"
+    assert build_ntu_copy(built, out)
+    demo, ntu = get_reader("demo", built), get_reader("ntu", out)
+    assert ntu.sequence_names() == ["S001C001P001R001A001", "S001C001P002R001A002"]
+    assert ntu.colour_camera == demo.colour_camera  # the demo's cameras travel with it
+    for name, clip in zip(demo.sequence_names(), ntu.sequence_names(), strict=True):
+        a, b = demo.read_sequence(name), ntu.read_sequence(clip)
+        np.testing.assert_allclose(b.skeleton, a.skeleton, atol=1e-6, equal_nan=True)
+        assert b.n_frames == a.n_frames
+        if video_available():
+            frame = ntu.load_colour(b.colour_paths[3])
+            assert np.array_equal(frame, demo.load_colour(a.colour_paths[3]))
+    # Performers 1 and 2 are cross-subject training subjects (3 would test).
+    assert get_reader("ntu", out, split="xsub120").official_folds()[1] == {
+        "S001C001P001R001A001": 1, "S001C001P002R001A002": 1,
+    }  # fmt: skip
+    before = tree(out)
+    assert not build_ntu_copy(built, out)  # up to date: nothing rewritten
+    assert tree(out) == before
+    assert main(["--root", str(built), "--out", str(out)]) == 0
+    assert "is up to date" in capsys.readouterr().out
