@@ -143,11 +143,15 @@ def inspect_dataset(
         pooled = report["cameras"].get("pooled", {})
         if write_cameras:
             if "camera" in pooled.get("colour", {}) and "camera" in pooled.get("depth", {}):
-                reader.write_cameras(
-                    PinholeCamera.from_dict(pooled["colour"]["camera"]),
-                    PinholeCamera.from_dict(pooled["depth"]["camera"]),
-                )
-                report["cameras"]["written"] = str(Path(root) / CAMERAS_FILE)
+                target = Path(root) / CAMERAS_FILE
+                try:
+                    reader.write_cameras(
+                        PinholeCamera.from_dict(pooled["colour"]["camera"]),
+                        PinholeCamera.from_dict(pooled["depth"]["camera"]),
+                    )
+                    report["cameras"]["written"] = str(target)
+                except OSError as e:  # a read-only copy: say so, the fit is still reported
+                    report["warnings"].append({"message": f"could not write {target}: {e}"})
             else:
                 report["warnings"].append({"message": "no camera fit to write"})
     if motion:

@@ -192,3 +192,5 @@ def test_the_ntu_copy_reads_back_through_the_ntu_reader(built, tmp_path, capsys)
     assert tree(out) == before
     assert main(["--root", str(built), "--out", str(out)]) == 0
     assert "is up to date" in capsys.readouterr().out
+    assert main(["--root", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+    assert "is not a finished demo build (no hmpo_demo.json)" in capsys.readouterr().out

@@ -451,7 +451,7 @@ def test_an_official_protocol_becomes_the_products_folds(dataset, tmp_path):
         get_reader("ntu", root, split="xsub")
 
 
-def test_cameras_fitted_to_the_joint_pixels_become_the_roots_cameras(tmp_path):
+def test_cameras_fitted_to_the_joint_pixels_become_the_roots_cameras(tmp_path, monkeypatch):
     # A copy whose Kinect differs from the reader's defaults (no override file beside it).
     colour = PinholeCamera(1920, 1080, 1050.0, 1060.0, 975.0, 528.0).scaled(1 / 10)
     depth = PinholeCamera(512, 424, 362.0, 363.0, 259.0, 208.0).scaled(1 / 4)
@@ -478,6 +478,15 @@ def test_cameras_fitted_to_the_joint_pixels_become_the_roots_cameras(tmp_path):
     assert report["cameras"]["written"] == str(tmp_path / "hmpo_cameras.json")
     reader = get_reader("ntu", tmp_path)
     assert abs(reader.colour_camera.fx - colour.fx) < 0.05
+
+    # A copy that cannot be written to keeps its fit in the report and says why.
+    def refuse(*args):
+        raise PermissionError("read-only file system")
+
+    monkeypatch.setattr(type(reader), "write_cameras", refuse)
+    report = inspect_dataset("ntu", tmp_path, write_cameras=True)
+    assert "pooled" in report["cameras"] and "written" not in report["cameras"]
+    assert "could not write" in str(report["warnings"]) and "read-only" in str(report["warnings"])
     assert abs(reader.depth_camera.cx - depth.cx) < 0.05
     # Readers whose files hold no joint pixels say so instead.
     build_watchnpatch(tmp_path / "wnp", images=False, n=3)

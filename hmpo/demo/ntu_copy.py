@@ -34,7 +34,12 @@ def clip_names(sequences: list[str]) -> dict[str, str]:
 def _parameters(demo_root: Path) -> dict:
     from hmpo.demo.build import MARKER as DEMO_MARKER
 
-    build = (Path(demo_root) / DEMO_MARKER).read_bytes()
+    marker = Path(demo_root) / DEMO_MARKER
+    if not marker.is_file():
+        raise FileNotFoundError(
+            f"{demo_root} is not a finished demo build (no {DEMO_MARKER}): run hmpo demo-data"
+        )
+    build = marker.read_bytes()
     return {"code_version": CODE_VERSION, "demo_build_sha256": hashlib.sha256(build).hexdigest()}
 
 
@@ -73,7 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="rewrite even if up to date")
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    if build_ntu_copy(args.root, args.out, args.force):
+    try:
+        written = build_ntu_copy(args.root, args.out, args.force)
+    except FileNotFoundError as e:
+        print(f"demo-ntu: {e}")
+        return 2
+    if written:
         print(f"demo-ntu: wrote {args.out} in {time.perf_counter() - start:.1f} s")
     else:
         print(f"demo-ntu: {args.out} is up to date")
