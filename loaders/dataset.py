@@ -282,13 +282,12 @@ class OcclusionDataset(Dataset):
         rows = self.index.frame_rows[frames, int(self.index.augmented[row])]
         return rows, self._past.before[frame]
 
-    def _boxes(self, skeleton: np.ndarray) -> np.ndarray:
-        return self._boxes_of(skeleton, self.index.sequence_start)
-
-    def _boxes_of(self, skeleton: np.ndarray, sequence_start: np.ndarray) -> np.ndarray:
+    def _boxes(self, skeleton: np.ndarray, sequence_start: np.ndarray | None = None) -> np.ndarray:
+        """Crop boxes of ``skeleton`` (F, J, 3) (the product's frames unless ``sequence_start``
+        says where its sequences start)."""
         return _person_boxes(
             skeleton,
-            sequence_start,
+            self.index.sequence_start if sequence_start is None else sequence_start,
             self.colour_camera,
             self.crop_margin,
             self.crop_min_side,
@@ -322,7 +321,7 @@ class OcclusionDataset(Dataset):
         keeps the box before it in the window (a centred square before any)."""
         seen = self.index.skeleton[np.asarray(frames)].astype(np.float64)
         seen[np.asarray(hidden, dtype=bool)] = np.nan
-        return self._boxes_of(seen, np.array([0]))
+        return self._boxes(seen, np.array([0]))
 
     def crop_of_box(self, box: np.ndarray, rng: np.random.Generator | None = None) -> CropPair:
         """The colour and depth windows of one box (:func:`hmpo.loaders.crop.person_boxes`)."""

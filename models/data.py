@@ -73,13 +73,14 @@ def run_name(source: str) -> str:
     """The runs folder of a source: its dataset, with the robot when that is not the Fetch
     (``demo-panda``), so that products of one dataset made with two robots never share
     trained runs."""
-    name = dataset_name(source)
     if is_synthetic(source):
-        return name
+        return dataset_name(source)
+    path = Path(source)
     try:
-        robot = ManifestInfo.load(Path(source)).robot.name
-    except (OSError, ValueError):
-        return name
+        info = ManifestInfo.load(path)
+    except (OSError, ValueError):  # not a manifest folder: named as dataset_name does
+        return path.name
+    name, robot = info.dataset or path.name, info.robot.name
     return name if robot in ("", "fetch") else f"{name}-{robot}"
 
 
@@ -118,8 +119,7 @@ def sample_sequences(dataset: Dataset) -> np.ndarray | None:
     rows = getattr(dataset, "rows", None)
     if index is None or rows is None:
         return None
-    frames = np.asarray(index.row_frame)[np.asarray(rows)]
-    return np.searchsorted(np.asarray(index.sequence_start), frames, side="right") - 1
+    return np.asarray(index.frame_sequence)[np.asarray(index.row_frame)[np.asarray(rows)]]
 
 
 def history_dt(dataset: Dataset) -> float:

@@ -128,9 +128,9 @@ def training_folds(store: SampleStore, fold: int) -> dict[int, dict[str, torch.T
     if len(others) == 1 and store.sequences is not None:
         (only,) = others
         idx = np.flatnonzero(store.folds == only)
-        order = {s: i for i, s in enumerate(np.unique(store.sequences[idx]))}
-        if len(order) >= 2:
-            groups = np.array([order[s] for s in store.sequences[idx]]) % INNER_GROUPS
+        sequences, ordinal = np.unique(store.sequences[idx], return_inverse=True)
+        if len(sequences) >= 2:
+            groups = ordinal % INNER_GROUPS
         else:  # one sequence: consecutive stretches of it
             groups = np.arange(len(idx)) * INNER_GROUPS // max(len(idx), 1)
         return {100 * only + int(g): store.batch(idx[groups == g], ()) for g in np.unique(groups)}

@@ -12,8 +12,6 @@ fit to the root's ``hmpo_cameras.json``, which the reader then uses.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-
 import numpy as np
 
 from hmpo.camera_fit import MIN_POINTS, fit_pinhole, reprojection_rms, usable
@@ -96,14 +94,6 @@ def _fit(points, colour, depth, reader) -> dict:
         except ValueError as e:
             entry[name]["free_offset_m"] = str(e)
     return entry
-
-
-def fit_cameras(reader, sequences: Iterable[Sequence]) -> dict:
-    """:meth:`CameraFitter.result` of ``sequences`` read by the NTU ``reader``."""
-    fitter = CameraFitter()
-    for seq in sequences:
-        fitter.add(seq)
-    return fitter.result(reader)
 
 
 def format_fit(report: dict) -> list[str]:
