@@ -14,7 +14,10 @@ view. Per configuration and repeat, back to back:
 
 ``ratio_render_to_decode`` is render / decode; ``ratio_end_to_end`` adds the decode of the raw
 frame (which on-demand rendering still needs) to the render. ``crop224_ms``: 224x224 windows
-of both 640x480 streams around the gripper; ``crop224_from_1080p_ms``: a 448x448 window of a
+of both 640x480 streams around the gripper, each right after decoding its raw colour JPEG and
+depth PNG, as the Dataset renders them; ``crop224_ms_mixed_workload``: the same crops in the
+loop above, between full-frame renders, other levels of detail and TinyRenderer, whose
+working sets evict the renderer's from the caches; ``crop224_from_1080p_ms``: a 448x448 window of a
 1920x1080 Watch-n-Patch frame resampled to 224 plus the depth window of the same angle.
 
 Times are per frame, median over repeats, mean over configurations; ``load_average`` is the
@@ -229,7 +232,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
     w_size = int(round(448 * wd.fx / wc.fx))
     w_rois = _crop_rois(robot, w_configs, wc, wd, w_offset, 448, w_size, out=224)
 
-    kinds = ("render", "decode", "crop", "crop1080", "low", "full", "tiny", *STORED)
+    kinds = ("render", "decode", "crop", "crop_mixed", "crop1080", "low", "full", "tiny", *STORED)
     times = {k: np.zeros((repeats, n_configs)) for k in kinds}
     with _one_core():
         for r in range(repeats):
@@ -239,7 +242,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
                 times["decode"][r, i] = _timed(_decode, blobs[i])
                 for k, name in enumerate(STORED):
                     times[name][r, i] = _timed(_decode_one, blobs[i][k], k)
-                times["crop"][r, i] = _timed(
+                times["crop_mixed"][r, i] = _timed(
                     renderer.render_frame,
                     *args,
                     skeleton=skeleton,
@@ -262,6 +265,24 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
                     times[name][r, i] = _timed(other.render_frame, *args, skeleton=skeleton)
                 if r < 2:
                     times["tiny"][r, i] = _timed(reference.render_layer, q, cc)
+        # The Dataset's own sequence: decode the frame's raw colour JPEG and depth PNG, then
+        # render the crop (no full-frame renders or other renderers in between).
+        for r in range(repeats):
+            for i, q in enumerate(configs):
+                _decode_one(blobs[i][0], 0)
+                _decode_one(blobs[i][1], 1)
+                times["crop"][r, i] = _timed(
+                    renderer.render_frame,
+                    q,
+                    frame,
+                    scene,
+                    cc,
+                    dc,
+                    offset,
+                    skeleton=skeleton,
+                    colour_roi=rois[i][0],
+                    depth_roi=rois[i][1],
+                )
         profile_q = configs[int(np.argmax([o.mask.sum() for o in outputs]))]
         figures.update(_profile(renderer, profile_q, frame, scene, cc, dc, offset, skeleton))
     per_config = {k: np.median(v if k != "tiny" else v[:2], axis=0) for k, v in times.items()}
@@ -277,6 +298,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
             "render_ms_640x480_max_config": float(per_config["render"].max()),
             "crop224_ms": per_config["crop"].mean(),
             "crop224_ms_max_config": float(per_config["crop"].max()),
+            "crop224_ms_mixed_workload": per_config["crop_mixed"].mean(),
             "crop224_from_1080p_ms": per_config["crop1080"].mean(),
             "render_ms_640x480_detail_low": per_config["low"].mean(),
             "render_ms_640x480_detail_full": per_config["full"].mean(),

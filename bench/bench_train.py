@@ -11,7 +11,9 @@ Figures (``run()``):
 - ``extract_frames_per_s``: frozen-encoder forward passes (one channel, no grad);
   ``extract_samples_per_s``: the same per sample (4 channels x 4 history frames);
 - ``dataset_samples_per_s``: ``OcclusionDataset`` samples with all channels rendered, one
-  process (only with the real demo manifests);
+  process, after the renderer's one-time warm-up (only with the real demo manifests);
+  ``ratio_dataset_to_trainer``: that over ``train_samples_per_s_end_to_end`` (issue 15's
+  goal: >= 3, one process feeding the trainer with room to spare);
 - ``peak_rss_mb``: peak resident memory of this process; ``threads``: torch threads.
 
 Timings depend on the machine's load (the 2 development cores are shared).
@@ -116,14 +118,21 @@ def run() -> dict:
         ds = make_dataset(
             str(DEMO_MANIFESTS), "all", 0, IMAGE_CHANNELS + ("skeleton",), config.data
         )
-        ds[0]  # the renderer's first call builds meshes and compiles
+        # A worker pays once for the meshes and the compiled kernels (about 0.6 s); the
+        # figure is its steady rate, as a training run of many batches sees it.
+        ds.robot_renderer().warmup()
+        ds[0]
         start = time.perf_counter()
-        n = min(64, len(ds))
+        n = min(128, len(ds))
         for i in range(n):
             ds[(i * 37) % len(ds)]
         figures["dataset_samples_per_s"] = n / (time.perf_counter() - start)
+        figures["ratio_dataset_to_trainer"] = (
+            figures["dataset_samples_per_s"] / figures["train_samples_per_s_end_to_end"]
+        )
     else:
         figures["dataset_samples_per_s"] = None
+        figures["ratio_dataset_to_trainer"] = None
     figures["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return figures
 

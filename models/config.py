@@ -88,6 +88,9 @@ class NetworkConfig:
     # current pose, with the measured mask) or "zeroed" (the paper's literal input: hidden
     # joints at 0). Relative was better on the demo at every horizon (models/README.md).
     skeleton_input: str = "relative"
+    # Skeleton variants add a learned share of each joint's measured velocity to the pose the
+    # joint head's offsets start from (HMPONet.reference; 0 at initialisation: zero velocity).
+    velocity_reference: bool = True
 
 
 @dataclass

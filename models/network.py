@@ -20,9 +20,12 @@ Joints are predicted as offsets from a reference pose: for skeleton variants
 the last measured position of each joint (joints never seen in the history:
 the training mean pose moved onto the seen ones), so an untrained head is the
 zero-velocity baseline, plus a learned per-horizon pull ``w_k`` towards the
-training mean future pose (``ref_k = last + w_k (mean_k - last)``, ``w_k = 0``
-at initialisation: far horizons of fast motion can be closer to the mean than
-to the current pose); variants without the skeleton have no pose to start
+training mean future pose and, with ``network.velocity_reference``, a learned per-horizon
+share ``s_k`` of each joint's measured velocity ``v`` (the least-squares line through its
+measured history positions, per history step): ``ref_k = last + w_k (mean_k - last) +
+s_k v``, ``w_k = s_k = 0`` at initialisation (far horizons of fast motion can be closer to
+the mean than to the current pose; near ones continue the motion, which the offsets alone
+learnt too slowly to beat a tuned damped extrapolation at 0.5 s); variants without the skeleton have no pose to start
 from and use the training mean future pose. The mean poses are buffers set
 from the training split by :meth:`HMPONet.set_pose_prior`.
 
@@ -43,7 +46,13 @@ import torch
 from torch import nn
 
 from hmpo.models.config import BackboneConfig, NetworkConfig
-from hmpo.models.pose import fill_unseen, follow_body, last_seen, observed_mask
+from hmpo.models.pose import (
+    fill_unseen,
+    follow_body,
+    last_seen,
+    least_squares_line,
+    observed_mask,
+)
 from hmpo.models.resnet import ResNet18, load_torchvision_weights
 from hmpo.models.variants import Variant
 
@@ -55,6 +64,9 @@ _DEPTH_CENTRE, _DEPTH_SCALE, _DEPTH_MAX = 3.0, 3.0, 10.0
 # The pull towards the mean pose is 6 numbers of order 1; Adam moves a parameter by about
 # the learning rate per step, so it is scaled to reach its value within a few epochs.
 _PULL_SCALE = 20.0
+# The velocity share: a horizon of k history steps wants about k (demo: 2.5-15), reached by
+# the same few epochs.
+_VELOCITY_SCALE = 20.0
 # The image pose's crop inputs: the window's centre ray (2), its side and 1 / side (depth ~
 # person size / side).
 _CROP_INPUTS = 4
@@ -180,6 +192,11 @@ class HMPONet(nn.Module):
         # Only variants with a pose to start from use it (an unused parameter would stall DDP).
         has_pose = variant.uses_skeleton or self.uses_image_pose
         self.prior_pull = nn.Parameter(torch.zeros(n_horizons)) if has_pose else None
+        self.velocity_share = (
+            nn.Parameter(torch.zeros(n_horizons))
+            if network.velocity_reference and variant.uses_skeleton
+            else None
+        )
         self.occlusion_head = PerHorizonLinear(hid, n_horizons, n_joints)
         self.confidence_head = nn.Linear(hid, 1)
 
@@ -241,14 +258,32 @@ class HMPONet(nn.Module):
         # A joint the history never measured (the arm hides it): where the images put it.
         return torch.where(seen[..., None], pos, image)
 
-    def reference(self, current: torch.Tensor | None, b: int) -> torch.Tensor:
-        """(B, K, J, 3) pose the joint head's offsets are added to."""
+    def reference(
+        self,
+        current: torch.Tensor | None,
+        b: int,
+        velocity: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(B, K, J, 3) pose the joint head's offsets are added to; ``velocity`` (B, J, 3)
+        per history step, used with ``network.velocity_reference``."""
         if current is None:
             return self.mean_future.expand(b, -1, -1, -1)
         pos = current[:, None]
         # A learned pull towards the mean future pose per horizon (0 at initialisation).
         pull = _PULL_SCALE * self.prior_pull.view(1, -1, 1, 1)
-        return pos + pull * (self.mean_future[None] - pos)
+        ref = pos + pull * (self.mean_future[None] - pos)
+        if self.velocity_share is not None and velocity is not None:
+            ref = ref + _VELOCITY_SCALE * self.velocity_share.view(1, -1, 1, 1) * velocity[:, None]
+        return ref
+
+    def joint_velocity(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """(B, J, 3) each joint's measured velocity per history step (zero for a joint
+        measured fewer than twice), None without ``network.velocity_reference``."""
+        if self.velocity_share is None:
+            return None
+        skel = batch["skeleton"].float()
+        obs = observed_mask(skel, batch.get("skeleton_visible"), batch.get("history_pad"))
+        return least_squares_line(skel, obs)[1]
 
     def skeleton_input(self, batch: dict[str, torch.Tensor], current: torch.Tensor) -> torch.Tensor:
         """(B, H, n) the skeleton channel as the FC layer reads it.
@@ -297,7 +332,7 @@ class HMPONet(nn.Module):
         return {
             **out,
             "action_logits": self.action_head(state),
-            "joints": self.reference(current, b) + offsets,
+            "joints": self.reference(current, b, self.joint_velocity(batch)) + offsets,
             "occlusion_logits": occlusion_logits,
             "occlusion": torch.sigmoid(occlusion_logits),
             "confidence_logit": self.confidence_head(state).squeeze(-1),

@@ -63,6 +63,32 @@ def follow_body(
     return moved
 
 
+def history_times(h: int, dt: float, like: torch.Tensor) -> torch.Tensor:
+    """(H,) time of each history frame relative to the current (last) one: ``(i - (H - 1)) dt``."""
+    return (torch.arange(h, dtype=like.dtype, device=like.device) - (h - 1)) * dt
+
+
+def least_squares_line(
+    skeleton: torch.Tensor, observed: torch.Tensor, dt: float = 1.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per joint, the least-squares line through its measured positions against time.
+
+    Returns ``now`` (B, J, 3), the line at the current frame, and ``velocity`` (B, J, 3) per
+    ``dt`` seconds (``dt = 1``: per history step); a joint measured fewer than twice has zero
+    velocity (and ``now`` its one measured position, 0 if none).
+    """
+    w = observed.to(skeleton.dtype)[..., None]  # (B, H, J, 1)
+    t = history_times(skeleton.shape[1], dt, skeleton).view(1, -1, 1, 1)
+    safe_n = w.sum(1).clamp(min=1.0)  # (B, J, 1)
+    t_mean = (w * t).sum(1) / safe_n
+    p_mean = (w * skeleton).sum(1) / safe_n
+    dt_ = (t - t_mean[:, None]) * w
+    var = (dt_ * dt_).sum(1)
+    cov = (dt_ * (skeleton - p_mean[:, None])).sum(1)
+    velocity = torch.where(var > 1e-12, cov / var.clamp(min=1e-12), torch.zeros_like(cov))
+    return p_mean - velocity * t_mean, velocity
+
+
 def fill_unseen(
     position: torch.Tensor, seen: torch.Tensor, mean_pose: torch.Tensor | None
 ) -> torch.Tensor:

@@ -137,6 +137,37 @@ def test_untrained_skeleton_variant_is_zero_velocity():
         torch.testing.assert_close(out[:, k][visible], last[visible])
 
 
+def test_the_velocity_share_continues_uniform_motion_exactly():
+    """A person walking uniformly: with each horizon's velocity share set to its number of
+    history steps, the untrained head predicts the walk exactly; without the option the
+    network has no such parameter and stays zero velocity."""
+    from hmpo.models import network as net
+
+    config = load_config("tiny")
+    ds, batch = _batch(history=4)
+    step = torch.tensor([0.05, -0.02, 0.03])
+    current = batch["skeleton"][:, -1].clone()
+    h = batch["skeleton"].shape[1]
+    walk = torch.stack([current + (i - (h - 1)) * step for i in range(h)], dim=1)
+    batch["skeleton"] = walk
+    batch["skeleton_visible"] = torch.ones_like(batch["skeleton_visible"])
+    batch["history_pad"] = torch.zeros_like(batch["history_pad"])
+    model = build_model(config, "skeleton", ds.n_joints, len(ds.classes)).eval()
+    steps = torch.arange(1, model.n_horizons + 1, dtype=torch.float32) * 2.0
+    with torch.no_grad():
+        model.velocity_share.copy_(steps / net._VELOCITY_SCALE)
+        out = model(batch)["joints"]
+    expected = current[:, None] + steps.view(1, -1, 1, 1) * step
+    torch.testing.assert_close(out, expected, atol=1e-5, rtol=0)
+
+    plain = load_config("tiny", {"network.velocity_reference": False})
+    still = build_model(plain, "skeleton", ds.n_joints, len(ds.classes)).eval()
+    assert still.velocity_share is None
+    with torch.no_grad():
+        held = still(batch)["joints"]
+    torch.testing.assert_close(held, current[:, None].expand_as(held))
+
+
 def test_frozen_features_path_equals_image_path():
     config = load_config("tiny")
     ds, batch = _batch()

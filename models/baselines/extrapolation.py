@@ -24,12 +24,13 @@ from collections.abc import Sequence
 
 import torch
 
-from hmpo.models.pose import fill_unseen, follow_body, last_seen, observed_mask
-
-
-def _times(h: int, dt: float, like: torch.Tensor) -> torch.Tensor:
-    # History frame i is (i - (H - 1)) * dt seconds from the current frame.
-    return (torch.arange(h, dtype=like.dtype, device=like.device) - (h - 1)) * dt
+from hmpo.models.pose import (
+    fill_unseen,
+    follow_body,
+    last_seen,
+    least_squares_line,
+    observed_mask,
+)
 
 
 def rate_integral(
@@ -84,17 +85,7 @@ def constant_velocity(
     velocity relaxing to rest with time constant ``decay_s`` (None: constant velocity)."""
     skel = skeleton.double()
     obs = observed_mask(skel, visible, history_pad)
-    w = obs.double()[..., None]  # (B, H, J, 1)
-    t = _times(skel.shape[1], dt, skel).view(1, -1, 1, 1)
-    n = w.sum(1)  # (B, J, 1)
-    safe_n = n.clamp(min=1.0)
-    t_mean = (w * t).sum(1) / safe_n
-    p_mean = (w * skel).sum(1) / safe_n
-    dt_ = (t - t_mean[:, None]) * w
-    var = (dt_ * dt_).sum(1)
-    cov = (dt_ * (skel - p_mean[:, None])).sum(1)
-    velocity = torch.where(var > 1e-12, cov / var.clamp(min=1e-12), torch.zeros_like(cov))
-    now = p_mean - velocity * t_mean  # the line at the current frame (t = 0)
+    now, velocity = least_squares_line(skel, obs, dt)
     travel = rate_integral(horizons, decay_s, skel).view(1, -1, 1, 1)
     future = now[:, None] + velocity[:, None] * travel
     # Joints never measured: the filled last-seen pose, held still.
