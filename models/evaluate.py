@@ -49,9 +49,11 @@ from hmpo.models.loading import default_out, load_trained
 from hmpo.models.losses import joint_valid_mask
 from hmpo.models.metrics import (
     error_distance,
+    error_sums,
     hidden_rate,
     occluded_frames,
     occlusion_scores,
+    pooled_error_cm,
     summarize,
 )
 from hmpo.models.network import HMPONet
@@ -77,13 +79,28 @@ def _joint_set(name: str) -> JointSet:
     return SYNTHETIC_JOINTS if name == SYNTHETIC_JOINTS.name else get_joint_set(name)
 
 
+def joint_split(
+    pred: torch.Tensor, batch: dict[str, torch.Tensor], valid: torch.Tensor
+) -> dict[str, torch.Tensor]:
+    """(N, K) summed errors (m) and joint counts of the joints the robot hides in the current
+    frame (``hidden_*``) and of those measured in it (``measured_*``), for errors pooled over
+    joints (:func:`hmpo.models.metrics.pooled_error_cm`)."""
+    seen_now = batch["skeleton_visible"][:, -1].bool()[:, None]  # (N, 1, J)
+    out = {}
+    for name, group in (("hidden", ~seen_now), ("measured", seen_now)):
+        total, n = error_sums(pred, batch["future_joints"], valid & group)
+        out[f"{name}_sum"], out[f"{name}_n"] = total.cpu(), n.cpu()
+    return out
+
+
 def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np.ndarray]:
     """Per sample over ``batches``: d_err per horizon (m), predicted class, index, the
     occlusion head's hits / known joints (degree of occlusion > 0.5 against hidden), its
-    (K, J) probabilities ``occlusion_prob`` (float32) and the (K, J) ``visibility``
-    targets (int8: 1 seen, 0 hidden, -1 unknown)."""
+    (K, J) probabilities ``occlusion_prob`` (float32), the (K, J) ``visibility``
+    targets (int8: 1 seen, 0 hidden, -1 unknown) and the :func:`joint_split` sums."""
     model.eval().to(device)
-    keys = ("err", "pred", "index", "hit", "known", "prob", "vis")
+    split = ("hidden_sum", "hidden_n", "measured_sum", "measured_n")
+    keys = ("err", "pred", "index", "hit", "known", "prob", "vis", *split)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
     with torch.no_grad():
         for b in batches:
@@ -91,6 +108,8 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
             out = model(b)
             valid = joint_valid_mask(b)
             parts["err"].append(error_distance(out["joints"], b["future_joints"], valid).cpu())
+            for k, v in joint_split(out["joints"], b, valid).items():
+                parts[k].append(v)
             parts["pred"].append(out["action_logits"].argmax(-1).cpu())
             parts["index"].append(b["index"].cpu())
             known = b["visibility"] >= 0
@@ -108,6 +127,7 @@ def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np
         "occlusion_known": cat["known"],
         "occlusion_prob": cat["prob"],
         "visibility": cat["vis"],
+        **{k: cat[k] for k in split},
     }
 
 
@@ -326,7 +346,8 @@ def evaluate_dataset(
                 tuned.get(b),
             )
             err = error_distance(pred, meta["future_joints"], valid).numpy()
-            pools[b].add(err=err, **common)
+            split = {k: v.numpy() for k, v in joint_split(pred, meta, valid).items()}
+            pools[b].add(err=err, **split, **common)
         timing["baselines_s"] += time.perf_counter() - t1
         for v in variants:
             run_dir = default_out(config, source, v.name, fold, train_root)
@@ -370,6 +391,10 @@ def evaluate_dataset(
                 occlusion_known=out["occlusion_known"],
                 occlusion_prob=out["occlusion_prob"],
                 visibility=out["visibility"],
+                hidden_sum=out["hidden_sum"],
+                hidden_n=out["hidden_n"],
+                measured_sum=out["measured_sum"],
+                measured_n=out["measured_n"],
                 occlusion_base=base,
                 **blanked,
                 **common,
@@ -385,6 +410,11 @@ def evaluate_dataset(
             pool.get("pred_action") if is_net else None,
             pool.get("action") if is_net else None,
         )
+        occluded = pool.get("occluded").astype(bool)
+        for name in ("hidden", "measured"):
+            s[f"err_cm_by_horizon_occluded_{name}_joints"] = pooled_error_cm(
+                pool.get(f"{name}_sum"), pool.get(f"{name}_n"), occluded
+            )
         s["label"] = VARIANTS[m].label if is_net else BASELINES[m]
         s["kind"] = "network" if is_net else "baseline"
         if m in TUNED:
@@ -500,6 +530,10 @@ def evaluate(
             "err_cm_3s_fold_std": "standard deviation of the per-fold means",
             "accuracy_std": "standard deviation over folds",
             "occluded": "augmented frame whose current skeleton has >= 1 joint hidden by the robot",
+            "err_cm_by_horizon_occluded_hidden_joints": "on occluded frames, the mean over "
+            "every joint the robot hides in the current frame (pooled over joints, not frames)",
+            "err_cm_by_horizon_occluded_measured_joints": "the same over the joints measured "
+            "in the current frame",
             "occlusion_auc_by_horizon": "ROC AUC (ties half) of the occlusion head over future "
             "joints of known visibility, per horizon",
             "occlusion_brier_skill_by_horizon": "1 - Brier / Brier of the training folds' "

@@ -50,6 +50,23 @@ def error_distance(
     return torch.where(n > 0, total / n.clamp(min=1), torch.full_like(total, float("nan")))
 
 
+def error_sums(
+    pred: torch.Tensor, truth: torch.Tensor, valid: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, K, J, 3) predictions and truth, (N, K, J) joints to count -> (N, K) summed
+    distance (m) and (N, K) number of joints: for errors pooled over joints, not frames."""
+    dist = (pred.double() - truth.double()).norm(dim=-1)
+    valid = valid.bool()
+    return (dist * valid).sum(-1), valid.sum(-1)
+
+
+def pooled_error_cm(sums: np.ndarray, counts: np.ndarray, rows: np.ndarray) -> list[float | None]:
+    """Per horizon, the mean distance (cm) over every joint counted in ``sums`` / ``counts``
+    (:func:`error_sums`) of the samples ``rows`` (bool (N,)); None where none was counted."""
+    total, n = sums[rows].sum(0), counts[rows].sum(0)
+    return [float(CM * t / c) if c > 0 else None for t, c in zip(total, n, strict=True)]
+
+
 def occluded_frames(skeleton_visible: torch.Tensor, augmented: torch.Tensor) -> torch.Tensor:
     """(N, H, J) visibility of the history and (N,) augmented flags -> (N,) occluded frames."""
     hidden = ~skeleton_visible[:, -1].bool()

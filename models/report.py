@@ -12,6 +12,8 @@ Files written into the output folder:
   model and baseline, occluded and visible frames side by side (the paper's figure);
 * ``table_occlusion.md``: per network and horizon, the occlusion head's ROC AUC and Brier
   skill over the training folds' hidden rate;
+* ``table_occluded_joints.md``: on occluded frames, per model and horizon, the error of the
+  joints the robot hides now and of those measured now (pooled over joints);
 * ``table_blanking.md``: per network, the 3 s error with its image channels blanked
   (:mod:`hmpo.models.ablation`), all at once and one at a time, and the check that blanking
   makes every variant worse;
@@ -154,6 +156,31 @@ def occlusion_table(results: dict) -> str:
                 + " | ".join(format_number(b, 3) for b in base)
                 + " |"
             )
+    return "\n".join(lines)
+
+
+def occluded_joints_table(results: dict) -> str:
+    """Per dataset, model and horizon on occluded frames: error (cm) of the joints hidden in
+    the current frame / of those measured in it."""
+    horizons = results["horizons_s"]
+    lines = [
+        "Occluded frames, error (cm) of the joints the robot hides in the current frame / of "
+        "those measured in it, pooled over joints."
+    ]
+    for name, d in results["datasets"].items():
+        head = [f"{name}"] + [f"{h:g} s" for h in horizons]
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for m in _model_order(results):
+            s = d["models"].get(m)
+            if s is None:
+                continue
+            hidden = s.get("err_cm_by_horizon_occluded_hidden_joints") or [None] * len(horizons)
+            seen = s.get("err_cm_by_horizon_occluded_measured_joints") or [None] * len(horizons)
+            cells = [
+                f"{format_number(a, 1)} / {format_number(b, 1)}"
+                for a, b in zip(hidden, seen, strict=True)
+            ]
+            lines.append("| " + " | ".join([s["label"]] + cells) + " |")
     return "\n".join(lines)
 
 
@@ -433,6 +460,7 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
         ("table_error", error_table),
         ("table_accuracy", accuracy_table),
         ("table_occlusion", occlusion_table),
+        ("table_occluded_joints", occluded_joints_table),
         ("table_blanking", blanking_table),
         ("table_probe", probe_table),
         ("table_goals", goals_table),

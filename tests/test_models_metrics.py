@@ -80,3 +80,35 @@ def test_summarize_by_hand():
     assert s["accuracy_occluded"] == pytest.approx(100.0)
     assert relative_reduction(31.8, 51.6) == pytest.approx(38.4, abs=0.1)
     assert relative_reduction(1.0, None) is None
+
+
+def test_pooled_errors_count_every_joint_once_not_every_frame():
+    """Two frames: one with a single counted joint 10 cm off, one with three joints 1 cm
+    off. Pooled over joints the mean is (10 + 3) / 4 cm; a frame mean would give 5.5."""
+    from hmpo.models.metrics import error_sums, pooled_error_cm
+
+    truth = torch.zeros(2, 1, 3, 3)
+    pred = truth.clone()
+    pred[0, 0, 0, 0] = 0.10
+    pred[1, 0, :, 1] = 0.01
+    valid = torch.tensor([[[True, False, False]], [[True, True, True]]])
+    sums, counts = error_sums(pred, truth, valid)
+    assert counts.tolist() == [[1], [3]]
+    both = np.array([True, True])
+    assert pooled_error_cm(sums.numpy(), counts.numpy(), both)[0] == pytest.approx(13.0 / 4)
+    assert pooled_error_cm(sums.numpy(), counts.numpy(), np.array([False, False])) == [None]
+
+
+def test_joint_split_groups_by_the_current_frames_visibility():
+    from hmpo.models.evaluate import joint_split
+
+    truth = torch.zeros(1, 2, 3, 3)
+    pred = truth.clone()
+    pred[..., 0] = torch.tensor([0.01, 0.20, 0.03])  # per joint, both horizons
+    visible = torch.tensor([[[False, False, False], [True, False, True]]])  # (N, H, J)
+    batch = {"future_joints": truth, "skeleton_visible": visible}
+    split = joint_split(pred, batch, torch.ones(1, 2, 3, dtype=torch.bool))
+    assert split["hidden_n"].tolist() == [[1, 1]]
+    assert split["measured_n"].tolist() == [[2, 2]]
+    torch.testing.assert_close(split["hidden_sum"], torch.full((1, 2), 0.20, dtype=torch.float64))
+    torch.testing.assert_close(split["measured_sum"], torch.full((1, 2), 0.04, dtype=torch.float64))

@@ -176,3 +176,18 @@ def test_cross_validation_writes_tables_plots_and_results(tmp_path):
     for table in ("table_occlusion.md", "table_blanking.md", "table_probe.md"):
         assert "HMPO" in (out / table).read_text() or table == "table_probe.md", table
     assert "Blanking check" in (out / "table_blanking.md").read_text()
+    # On occluded frames, the joints hidden now and those measured now, pooled over joints.
+    for name, m in models.items():
+        hidden = m["err_cm_by_horizon_occluded_hidden_joints"]
+        measured = m["err_cm_by_horizon_occluded_measured_joints"]
+        assert len(hidden) == len(measured) == 6, name
+        assert all(v is not None and v >= 0 for v in hidden + measured), name
+    # Uniform motion: constant velocity continues the joints measured now far better than
+    # zero velocity does; the joints the robot hides have fewer or no measurements.
+    cv, zv = models["constant_velocity"], models["zero_velocity"]
+    key = "err_cm_by_horizon_occluded_measured_joints"
+    assert all(c < 0.25 * z for c, z in zip(cv[key], zv[key], strict=True))
+    assert all(
+        h > c for h, c in zip(cv["err_cm_by_horizon_occluded_hidden_joints"], cv[key], strict=True)
+    )
+    assert "HMPO" in (out / "table_occluded_joints.md").read_text()
