@@ -137,6 +137,7 @@ class MeshRasterizer:
             self._face_rgb,
             self._scratch_vertices,
             self._codes,
+            not depth_only,
         )
         drawn = box[2] > box[0]
         box_t = tuple(box.tolist()) if drawn else (0, 0, 0, 0)

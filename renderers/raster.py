@@ -43,8 +43,9 @@ def _project(x, y, z, fx, fy, cx, cy, k1, k2):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box):
+def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box, write_face):
     """Scan-convert one screen-space triangle into the buffers; grow ``box`` (x0, y0, x1, y1).
+    ``write_face`` False leaves ``fbuf`` alone (a depth-only layer: the same depths).
 
     Returns whether any pixel centre was inside (drawn or hidden).
     """
@@ -125,13 +126,19 @@ def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box)
         by1 = y
         row = np.float32(a_z * lo + b_z * y + c_z)
         zspan = zbuf[y, lo : hi + 1]
-        fspan = fbuf[y, lo : hi + 1]
-        for i in range(hi + 1 - lo):
-            iz = row + step * np.float32(i)
-            old = zspan[i]
-            nearer = iz > old
-            zspan[i] = iz if nearer else old
-            fspan[i] = face if nearer else fspan[i]
+        if write_face:
+            fspan = fbuf[y, lo : hi + 1]
+            for i in range(hi + 1 - lo):
+                iz = row + step * np.float32(i)
+                old = zspan[i]
+                nearer = iz > old
+                zspan[i] = iz if nearer else old
+                fspan[i] = face if nearer else fspan[i]
+        else:
+            for i in range(hi + 1 - lo):
+                iz = row + step * np.float32(i)
+                old = zspan[i]
+                zspan[i] = iz if iz > old else old
     if any_inside:
         box[0] = min(box[0], bx0)
         box[1] = min(box[1], by0)
@@ -160,6 +167,7 @@ def rasterize(
     face_rgb,
     scratch,
     codes,
+    write_face=True,
 ):
     """Draw every chunk in the view frustum into ``zbuf``/``fbuf``; return the touched box.
 
@@ -171,7 +179,8 @@ def rasterize(
     planes through the optical centre; S = 0 for distorted cameras). ``intrinsics`` is
     (fx, fy, cx, cy, k1, k2). ``face_rgb`` (F, 3) uint8 receives the Lambert-shaded colour
     of every face that covers a pixel centre. ``scratch`` (N, 6) and ``codes`` (N,) hold
-    camera-frame vertices, their projections and image outcodes. Faces of parts with
+    camera-frame vertices, their projections and image outcodes; ``write_face`` False
+    (a depth-only layer) leaves ``fbuf`` and ``face_rgb`` alone. Faces of parts with
     ``part_cull`` set are dropped when they face away (needs closed, outward-wound meshes);
     triangles crossing the near plane are clipped against it. Returns (x0, y0, x1, y1),
     exclusive ends, with x0 > x1 when nothing was drawn.
@@ -271,6 +280,7 @@ def rasterize(
                     zbuf,
                     fbuf,
                     box,
+                    write_face,
                 )
             else:
                 drawn = _fill_clipped(
@@ -295,8 +305,9 @@ def rasterize(
                     fbuf,
                     box,
                     poly,
+                    write_face,
                 )
-            if not drawn:
+            if not drawn or not write_face:
                 continue
             norm = math.sqrt(nx * nx + ny * ny + nz * nz)
             if facing > 0.0:  # seen from behind: light the side we see
@@ -311,7 +322,28 @@ def rasterize(
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _fill_clipped(
-    ax, ay, az, bx, by, bz, qx, qy, qz, near, fx, fy, cx, cy, k1, k2, f, zbuf, fbuf, box, poly
+    ax,
+    ay,
+    az,
+    bx,
+    by,
+    bz,
+    qx,
+    qy,
+    qz,
+    near,
+    fx,
+    fy,
+    cx,
+    cy,
+    k1,
+    k2,
+    f,
+    zbuf,
+    fbuf,
+    box,
+    poly,
+    write_face,
 ):
     """Clip a triangle against z = near (Sutherland-Hodgman: 3 or 4 vertices) and fill it."""
     n = 0
@@ -337,7 +369,7 @@ def _fill_clipped(
         x1, y1 = _project(poly[j, 0], poly[j, 1], poly[j, 2], fx, fy, cx, cy, k1, k2)
         x2, y2 = _project(poly[j + 1, 0], poly[j + 1, 1], poly[j + 1, 2], fx, fy, cx, cy, k1, k2)
         iz0, iz1, iz2 = 1.0 / poly[0, 2], 1.0 / poly[j, 2], 1.0 / poly[j + 1, 2]
-        if _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, f, zbuf, fbuf, box):
+        if _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, f, zbuf, fbuf, box, write_face):
             drawn = True
     return drawn
 
