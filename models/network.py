@@ -25,8 +25,8 @@ share ``s_k`` of each joint's measured velocity ``v`` (the least-squares line th
 measured history positions, per history step): ``ref_k = last + w_k (mean_k - last) +
 s_k v``, ``w_k = s_k = 0`` at initialisation (far horizons of fast motion can be closer to
 the mean than to the current pose; near ones continue the motion, which the offsets alone
-learnt too slowly to beat a tuned damped extrapolation at 0.5 s); variants without the skeleton have no pose to start
-from and use the training mean future pose. The mean poses are buffers set
+learnt too slowly to beat a tuned damped extrapolation at 0.5 s); variants without the
+skeleton have no pose to start from and use the training mean future pose. The mean poses are buffers set
 from the training split by :meth:`HMPONet.set_pose_prior`.
 
 Image variants without the skeleton (``network.image_pose``) start from a pose read off the
@@ -64,8 +64,8 @@ _DEPTH_CENTRE, _DEPTH_SCALE, _DEPTH_MAX = 3.0, 3.0, 10.0
 # The pull towards the mean pose is 6 numbers of order 1; Adam moves a parameter by about
 # the learning rate per step, so it is scaled to reach its value within a few epochs.
 _PULL_SCALE = 20.0
-# The velocity share: a horizon of k history steps wants about k (demo: 2.5-15), reached by
-# the same few epochs.
+# The velocity share: a horizon of k history steps wants at most k (undamped motion; the
+# demo's 0.5-3 s are 2.5-15 steps), reached by the same few epochs.
 _VELOCITY_SCALE = 20.0
 # The image pose's crop inputs: the window's centre ray (2), its side and 1 / side (depth ~
 # person size / side).
