@@ -91,6 +91,12 @@ class NetworkConfig:
     # Skeleton variants add a learned share of each joint's measured velocity to the pose the
     # joint head's offsets start from (HMPONet.reference; 0 at initialisation: zero velocity).
     velocity_reference: bool = True
+    # Skeleton + image variants place a joint not measured now at a learned blend, per how
+    # long ago it was last measured, of the skeleton's estimate and the image pose
+    # (HMPONet.blend_hidden; at initialisation: the skeleton's where the history measured the
+    # joint, the image pose where it never did). Off: on the demo it helped at 0.5 s and cost
+    # HMPO at 1-1.5 s (models/README.md).
+    blend_hidden_joints: bool = False
 
 
 @dataclass

@@ -67,6 +67,11 @@ _PULL_SCALE = 20.0
 # The velocity share: a horizon of k history steps wants at most k (undamped motion; the
 # demo's 0.5-3 s are 2.5-15 steps), reached by the same few epochs.
 _VELOCITY_SCALE = 20.0
+# The hidden-joint blend: one share per staleness of 1.._BLEND_SLOTS history steps (longer
+# ones share the last) and one for joints never measured; shares of order 0.5, reached within
+# a few hundred steps.
+_BLEND_SLOTS = 8
+_BLEND_SCALE = 5.0
 # The image pose's crop inputs: the window's centre ray (2), its side and 1 / side (depth ~
 # person size / side).
 _CROP_INPUTS = 4
@@ -199,6 +204,13 @@ class HMPONet(nn.Module):
         )
         self.occlusion_head = PerHorizonLinear(hid, n_horizons, n_joints)
         self.confidence_head = nn.Linear(hid, 1)
+        # Per staleness 1..H (H: never measured in the history), the image pose's share in a
+        # joint not measured now; learnt as an offset from the initial 0 (stale) / 1 (never).
+        self.hidden_blend = (
+            nn.Parameter(torch.zeros(_BLEND_SLOTS + 1))
+            if network.blend_hidden_joints and variant.uses_skeleton and self.uses_image_pose
+            else None
+        )
 
     def train(self, mode: bool = True) -> HMPONet:
         super().train(mode)
@@ -255,8 +267,26 @@ class HMPONet(nn.Module):
         pos = follow_body(pos, skel, obs)
         if image is None:
             return fill_unseen(pos, seen, self.mean_pose)
-        # A joint the history never measured (the arm hides it): where the images put it.
-        return torch.where(seen[..., None], pos, image)
+        if self.hidden_blend is None:
+            # A joint the history never measured (the arm hides it): where the images put it.
+            return torch.where(seen[..., None], pos, image)
+        return self.blend_hidden(fill_unseen(pos, seen, self.mean_pose), image, obs, seen)
+
+    def blend_hidden(
+        self, skeleton: torch.Tensor, image: torch.Tensor, obs: torch.Tensor, seen: torch.Tensor
+    ) -> torch.Tensor:
+        """(B, J, 3) joints measured now from ``skeleton``; the others at a learned share,
+        per staleness, of the way from the skeleton's estimate to the ``image`` pose (two
+        independent guesses of a joint the arm hides; at initialisation: the skeleton's for
+        a joint measured earlier in the history, the image's for one never measured)."""
+        h = obs.shape[1]
+        steps = torch.arange(h, device=obs.device).view(1, h, 1)
+        latest = torch.where(obs, steps, torch.full_like(steps, -1)).amax(dim=1)  # (B, J)
+        stale = (h - 1 - latest).clamp(1, _BLEND_SLOTS) - 1
+        slot = torch.where(seen, stale, torch.full_like(stale, _BLEND_SLOTS))
+        share = (~seen).to(skeleton.dtype) + _BLEND_SCALE * self.hidden_blend[slot]
+        share = torch.where(latest == h - 1, torch.zeros_like(share), share)
+        return skeleton + share[..., None] * (image - skeleton)
 
     def reference(
         self,

@@ -257,6 +257,40 @@ def test_skeleton_variants_take_the_image_pose_only_where_nothing_was_measured()
     torch.testing.assert_close(first[:, 2:], batch["skeleton"][:, -1, 2:])
 
 
+def test_the_hidden_joint_blend_moves_unmeasured_joints_toward_the_image_pose():
+    """A joint never measured and one measured a step ago, with learnt image shares of 0.5 and
+    0.25: each sits that share of the way from the skeleton's estimate to the image pose;
+    joints measured now stay where they were measured."""
+    from hmpo.models import network as net
+    from hmpo.models.pose import fill_unseen, follow_body, last_seen, observed_mask
+
+    config = load_config("tiny", {"network.blend_hidden_joints": True})
+    ds, batch = _camera_batch()
+    model = build_model(config, "hmpo", ds.n_joints, len(ds.classes)).eval()
+    assert build_model(load_config("tiny"), "hmpo", 5, 3).hidden_blend is None  # off by default
+    hidden = torch.zeros_like(batch["skeleton_visible"])
+    hidden[:, :, 0] = True  # never measured
+    hidden[:, -1, 1] = True  # measured one step ago
+    batch["skeleton_visible"] = ~hidden
+    batch["skeleton"] = batch["skeleton"] * batch["skeleton_visible"][..., None]
+    with torch.no_grad():
+        for p in model.pose_head.parameters():
+            p.normal_(0.0, 0.01)  # an image pose away from the skeleton's estimate
+        model.hidden_blend[net._BLEND_SLOTS] = -0.5 / net._BLEND_SCALE  # never: 1 -> 0.5
+        model.hidden_blend[0] = 0.25 / net._BLEND_SCALE  # one step stale: 0 -> 0.25
+        out = model(batch)
+    skel = batch["skeleton"].float()
+    obs = observed_mask(skel, batch["skeleton_visible"], batch["history_pad"])
+    pos, seen = last_seen(skel, obs)
+    estimate = fill_unseen(follow_body(pos, skel, obs), seen, model.mean_pose)
+    image = out["current_joints"]
+    first = out["joints"][:, 0]  # untrained head, no pull: the current pose itself
+    torch.testing.assert_close(first[:, 0], 0.5 * (estimate[:, 0] + image[:, 0]))
+    torch.testing.assert_close(first[:, 1], estimate[:, 1] + 0.25 * (image[:, 1] - estimate[:, 1]))
+    torch.testing.assert_close(first[:, 2:], batch["skeleton"][:, -1, 2:])
+    assert not torch.allclose(image[:, 0], estimate[:, 0])  # the two guesses differ
+
+
 def test_the_current_pose_loss_trains_the_image_pose():
     from hmpo.models.batches import crop_pose_prior
     from hmpo.models.losses import current_pose_loss, hmpo_loss
