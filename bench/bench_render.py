@@ -232,12 +232,13 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
     w_size = int(round(448 * wd.fx / wc.fx))
     w_rois = _crop_rois(robot, w_configs, wc, wd, w_offset, 448, w_size, out=224)
 
+    scene_args = (frame, scene, cc, dc, offset)
     kinds = ("render", "decode", "crop", "crop_mixed", "crop1080", "low", "full", "tiny", *STORED)
     times = {k: np.zeros((repeats, n_configs)) for k in kinds}
     with _one_core():
         for r in range(repeats):
             for i, q in enumerate(configs):
-                args = (q, frame, scene, cc, dc, offset)
+                args = (q, *scene_args)
                 times["render"][r, i] = _timed(renderer.render_frame, *args, skeleton=skeleton)
                 times["decode"][r, i] = _timed(_decode, blobs[i])
                 for k, name in enumerate(STORED):
@@ -274,11 +275,7 @@ def run(n_configs: int = N_CONFIGS, repeats: int = REPEATS) -> dict:
                 times["crop"][r, i] = _timed(
                     renderer.render_frame,
                     q,
-                    frame,
-                    scene,
-                    cc,
-                    dc,
-                    offset,
+                    *scene_args,
                     skeleton=skeleton,
                     colour_roi=rois[i][0],
                     depth_roi=rois[i][1],

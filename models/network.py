@@ -50,6 +50,7 @@ from hmpo.models.pose import (
     fill_unseen,
     follow_body,
     last_seen,
+    latest_measured_step,
     least_squares_line,
     observed_mask,
 )
@@ -280,8 +281,7 @@ class HMPONet(nn.Module):
         independent guesses of a joint the arm hides; at initialisation: the skeleton's for
         a joint measured earlier in the history, the image's for one never measured)."""
         h = obs.shape[1]
-        steps = torch.arange(h, device=obs.device).view(1, h, 1)
-        latest = torch.where(obs, steps, torch.full_like(steps, -1)).amax(dim=1)  # (B, J)
+        latest = latest_measured_step(obs)
         stale = (h - 1 - latest).clamp(1, _BLEND_SLOTS) - 1
         slot = torch.where(seen, stale, torch.full_like(stale, _BLEND_SLOTS))
         share = (~seen).to(skeleton.dtype) + _BLEND_SCALE * self.hidden_blend[slot]

@@ -22,15 +22,20 @@ def observed_mask(
     return mask
 
 
+def latest_measured_step(observed: torch.Tensor) -> torch.Tensor:
+    """(B, H, J) measured mask -> (B, J) the latest history step measuring each joint, -1
+    where none does."""
+    h = observed.shape[1]
+    steps = torch.arange(h, device=observed.device).view(1, h, 1)
+    return torch.where(observed, steps, torch.full_like(steps, -1)).amax(dim=1)
+
+
 def last_seen(skeleton: torch.Tensor, observed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Most recent measured position of each joint and whether it was ever measured.
 
     Returns ``position`` (B, J, 3) (zero where never seen) and ``seen`` (B, J).
     """
-    h = skeleton.shape[1]
-    steps = torch.arange(h, device=skeleton.device).view(1, h, 1)
-    # The latest observed step per joint; -1 where none.
-    latest = torch.where(observed, steps, torch.full_like(steps, -1)).amax(dim=1)
+    latest = latest_measured_step(observed)
     seen = latest >= 0
     idx = latest.clamp(min=0)[:, None, :, None].expand(-1, 1, -1, 3)
     position = skeleton.gather(1, idx).squeeze(1) * seen[..., None]
@@ -51,8 +56,7 @@ def follow_body(
     """
     h = skeleton.shape[1]
     now = observed[:, -1]  # (B, J)
-    steps = torch.arange(h, device=skeleton.device).view(1, h, 1)
-    latest = torch.where(observed, steps, torch.full_like(steps, -1)).amax(dim=1)  # (B, J)
+    latest = latest_measured_step(observed)
     moved = position
     for step in range(h - 1):
         both = (observed[:, step] & now)[..., None].to(skeleton.dtype)  # (B, J, 1)

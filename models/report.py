@@ -127,6 +127,16 @@ def accuracy_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _pair_cells(summary: dict, first: str, second: str, horizons, digits: int) -> list[str]:
+    """Per horizon, "a / b" of two per-horizon lists of a model's summary ("-" if absent)."""
+    a = summary.get(first) or [None] * len(horizons)
+    b = summary.get(second) or [None] * len(horizons)
+    return [
+        f"{format_number(x, digits)} / {format_number(y, digits)}"
+        for x, y in zip(a, b, strict=True)
+    ]
+
+
 def occlusion_table(results: dict) -> str:
     """Per dataset, network and horizon: the occlusion head's AUC / Brier skill."""
     horizons = results["horizons_s"]
@@ -142,12 +152,9 @@ def occlusion_table(results: dict) -> str:
         lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         base = None
         for _, s in nets:
-            auc = s.get("occlusion_auc_by_horizon") or [None] * len(horizons)
-            skill = s.get("occlusion_brier_skill_by_horizon") or [None] * len(horizons)
-            cells = [
-                f"{format_number(a, 2)} / {format_number(b, 2)}"
-                for a, b in zip(auc, skill, strict=True)
-            ]
+            cells = _pair_cells(
+                s, "occlusion_auc_by_horizon", "occlusion_brier_skill_by_horizon", horizons, 2
+            )
             lines.append("| " + " | ".join([s["label"]] + cells) + " |")
             base = base or s.get("occlusion_base_rate_by_horizon")
         if base:
@@ -174,12 +181,13 @@ def occluded_joints_table(results: dict) -> str:
             s = d["models"].get(m)
             if s is None:
                 continue
-            hidden = s.get("err_cm_by_horizon_occluded_hidden_joints") or [None] * len(horizons)
-            seen = s.get("err_cm_by_horizon_occluded_measured_joints") or [None] * len(horizons)
-            cells = [
-                f"{format_number(a, 1)} / {format_number(b, 1)}"
-                for a, b in zip(hidden, seen, strict=True)
-            ]
+            cells = _pair_cells(
+                s,
+                "err_cm_by_horizon_occluded_hidden_joints",
+                "err_cm_by_horizon_occluded_measured_joints",
+                horizons,
+                1,
+            )
             lines.append("| " + " | ".join([s["label"]] + cells) + " |")
     return "\n".join(lines)
 
