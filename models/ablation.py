@@ -24,7 +24,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 import torch
 
-from hmpo.models.metrics import CM
+from hmpo.models.metrics import mean_error_cm
 
 BLANK_VALUES = {"colour": 0.0, "depth": 0.0, "occlusion_colour": 1.0, "occlusion_depth": 10.0}
 CHANNEL_PLANES = {"colour": 3, "depth": 1, "occlusion_colour": 3, "occlusion_depth": 1}
@@ -103,15 +103,6 @@ def blanked_batches(
         yield blank_batch(batch, channels, features, size)
 
 
-def _means_cm(err_m: np.ndarray) -> list[float | None]:
-    err = np.asarray(err_m, dtype=np.float64) * CM
-    out = []
-    for k in range(err.shape[1]):
-        col = err[:, k][np.isfinite(err[:, k])]
-        out.append(float(col.mean()) if len(col) else None)
-    return out
-
-
 def blanked_summary(
     blanked_err_m: np.ndarray, normal_err_m: np.ndarray, horizons: Sequence[float]
 ) -> dict:
@@ -119,7 +110,7 @@ def blanked_summary(
     in metres) and ``drop_cm_by_horizon`` / ``drop_cm_3s``: blanked minus normal mean error
     (cm; positive = blanking made it worse)."""
     k3 = int(np.argmin(np.abs(np.asarray(horizons) - 3.0)))
-    blank, normal = _means_cm(blanked_err_m), _means_cm(normal_err_m)
+    blank, normal = mean_error_cm(blanked_err_m), mean_error_cm(normal_err_m)
     drop = [None if a is None or b is None else a - b for a, b in zip(blank, normal, strict=True)]
     return {
         "err_cm_by_horizon": blank,

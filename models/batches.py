@@ -21,7 +21,8 @@ from hmpo.models.pose import observed_mask
 
 
 class CachedBatches:
-    """Batches of ``store`` samples ``idx`` (features instead of images), optionally shuffled."""
+    """Batches of ``store`` samples ``idx`` (features instead of images), optionally shuffled
+    and with the positions of their robot-free twins."""
 
     def __init__(
         self,
@@ -30,9 +31,13 @@ class CachedBatches:
         channels: Sequence[str],
         batch_size: int,
         sampler: DistributedSampler | None = None,
+        twins: np.ndarray | None = None,
     ) -> None:
         self.store, self.idx, self.channels = store, np.asarray(idx), tuple(channels)
         self.batch_size, self.sampler = int(batch_size), sampler
+        # (len(store),) :func:`hmpo.models.features.twin_samples`: each batch then says
+        # where its samples' robot-free twins are (``twin_position``, -1: none).
+        self.twins = twins
 
     def __len__(self) -> int:
         n = len(self.sampler) if self.sampler is not None else len(self.idx)
@@ -43,7 +48,11 @@ class CachedBatches:
             np.asarray(list(self.sampler)) if self.sampler is not None else np.arange(len(self.idx))
         )
         for s in range(0, len(order), self.batch_size):
-            yield self.store.batch(self.idx[order[s : s + self.batch_size]], self.channels)
+            idx = self.idx[order[s : s + self.batch_size]]
+            batch = self.store.batch(idx, self.channels)
+            if self.twins is not None:
+                batch["twin_position"] = torch.from_numpy(self.twins[idx])
+            yield batch
 
 
 def make_sampler(

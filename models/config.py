@@ -109,6 +109,9 @@ class LossConfig:
     confidence: float = 0.5
     # The image pose of image variants against the current frame's tracked skeleton.
     current_pose: float = 1.0
+    # An augmented sample's predicted joints against the network's own prediction on the
+    # original (robot-free) sample of the same frame, held fixed (cached features only).
+    twin_consistency: float = 0.0
 
 
 @dataclass

@@ -43,7 +43,7 @@ from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_
 from hmpo.models.config import Config, load_config
 from hmpo.models.data import dataset_name, is_synthetic, make_dataset
 from hmpo.models.factory import build_encoder
-from hmpo.models.features import DEFAULT_CACHE, SampleStore
+from hmpo.models.features import DEFAULT_CACHE, SampleStore, sample_frames, twin_samples
 from hmpo.models.goals import goals, goals_table
 from hmpo.models.loading import default_out, load_trained
 from hmpo.models.losses import joint_valid_mask
@@ -51,12 +51,15 @@ from hmpo.models.metrics import (
     error_distance,
     error_sums,
     hidden_rate,
+    mean_error_cm,
     occluded_frames,
     occlusion_scores,
     pooled_error_cm,
+    robot_free_twins,
     summarize,
 )
 from hmpo.models.network import HMPONet
+from hmpo.models.occlusion_cost import SWAPS, swapped_errors
 from hmpo.models.probe import feature_probes, probe_targets
 from hmpo.models.report import (
     accuracy_table,
@@ -290,6 +293,8 @@ def evaluate_dataset(
     crop = int(config.data.crop)
     blanks = blank_features(encoders, crop, store.features) if cached else {}
     tree = SkeletonTree.from_joint_set(_joint_set(store.joint_set))
+    frames = sample_frames(source, store)
+    twins = None if frames is None else twin_samples(frames, store.meta["augmented"].numpy())
     horizons = config.data.horizons
     pools = {m: _Pool() for m in list(config.eval.baselines) + [v.name for v in variants]}
     training: dict[str, list[dict]] = {v.name: [] for v in variants}
@@ -316,6 +321,10 @@ def evaluate_dataset(
             "fold": np.full(len(val_idx), fold),
             "action": meta["action"].numpy(),
         }
+        if frames is not None:
+            common["robot_free"] = robot_free_twins(
+                frames[val_idx], meta["augmented"].numpy(), occluded
+            )
         mean_pose, mean_future = pose_priors(CachedBatches(store, train_idx, (), 1024))
         # The occlusion head's reference forecast: the training folds' hidden rate per horizon.
         rate = [
@@ -384,6 +393,15 @@ def evaluate_dataset(
                     raise RuntimeError(f"{name} fold {fold}: {v.name} blanked other samples")
                 blanked[f"err_blank_{key}"] = res["err"]
             timing["blanking_s"] += time.perf_counter() - t3
+            from_twin = {}
+            if cached and twins is not None:
+                # Which input carries the occluded frames' cost (hmpo.models.occlusion_cost).
+                swapped = swapped_errors(model, store, val_idx[occluded], twins,
+                                         v.image_channels, device, config.eval.batch_size)  # fmt: skip
+                for what, err in swapped.items():
+                    full = np.full(out["err"].shape, np.nan, dtype=np.float32)
+                    full[occluded] = err
+                    from_twin[f"err_{what}_from_twin"] = full
             pools[v.name].add(
                 err=out["err"],
                 pred_action=out["pred_action"],
@@ -397,6 +415,7 @@ def evaluate_dataset(
                 measured_n=out["measured_n"],
                 occlusion_base=base,
                 **blanked,
+                **from_twin,
                 **common,
             )
     models = {}
@@ -409,6 +428,7 @@ def evaluate_dataset(
             horizons,
             pool.get("pred_action") if is_net else None,
             pool.get("action") if is_net else None,
+            pool.get("robot_free"),
         )
         occluded = pool.get("occluded").astype(bool)
         for name in ("hidden", "measured"):
@@ -435,6 +455,10 @@ def evaluate_dataset(
             s["occlusion_brier_skill_by_horizon"] = scores["brier_skill"]
             s["occlusion_base_rate_by_horizon"] = _mean_over_folds(base_rates)
             s["blanked"] = _blanked(pool, VARIANTS[m].image_channels, horizons)
+            for what in SWAPS:
+                if pool.get(f"err_{what}_from_twin") is not None:
+                    err = pool.get(f"err_{what}_from_twin")[occluded]
+                    s[f"err_cm_by_horizon_occluded_{what}_from_twin"] = mean_error_cm(err)
         models[m] = s
     return {
         "source": str(source),

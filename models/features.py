@@ -29,6 +29,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from hmpo.atomic import atomic_write_bytes
+from hmpo.loaders.dataset_index import ManifestIndex
 from hmpo.models.config import Config
 from hmpo.models.data import (
     collate,
@@ -89,6 +90,23 @@ def _atomic_save(obj, path: Path) -> None:
     buffer = io.BytesIO()
     torch.save(obj, buffer)
     atomic_write_bytes(path, buffer.getvalue(), durable=False)  # a cache: rebuilt if lost
+
+
+def sample_frames(source: str, store: SampleStore) -> np.ndarray | None:
+    """(N,) the manifest frame of every sample of ``store``; None for synthetic data, whose
+    samples have no frames to pair."""
+    if is_synthetic(source):
+        return None
+    return ManifestIndex(source, verify=False).row_frame[store.meta["index"].numpy()]
+
+
+def twin_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
+    """(N,) for every augmented sample the position of the original (robot-free) sample of
+    its frame, -1 for original samples and frames without one."""
+    augmented = np.asarray(augmented, dtype=bool)
+    original = np.full(int(frames.max()) + 1 if len(frames) else 0, -1, dtype=np.int64)
+    original[frames[~augmented]] = np.flatnonzero(~augmented)
+    return np.where(augmented, original[frames], -1)
 
 
 class SampleStore:

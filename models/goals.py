@@ -102,7 +102,8 @@ def _hmpo_goal(models: dict, horizons: list[float]) -> Goal:
         return Goal(name, "-", None)
     h_err = models["hmpo"]["err_cm_by_horizon_occluded"]
     b_err = models["baseline"]["err_cm_by_horizon_occluded"]
-    cuts = []
+    free = models["hmpo"].get("err_cm_by_horizon_occluded_robot_free")
+    cuts, ceiling = [], []
     for h in HMPO_HORIZONS_S:
         if h not in horizons:
             return Goal(name, f"horizon {h:g} s not evaluated", None)
@@ -110,7 +111,16 @@ def _hmpo_goal(models: dict, horizons: list[float]) -> Goal:
         if h_err[k] is None or b_err[k] is None or not b_err[k]:
             return Goal(name, "no occluded frames", None)
         cuts.append(1.0 - h_err[k] / b_err[k])
+        if free and free[k] is not None:
+            ceiling.append(1.0 - free[k] / b_err[k])
     measured = ", ".join(f"{h:g} s {c:+.0%}" for h, c in zip(HMPO_HORIZONS_S, cuts, strict=True))
+    if len(ceiling) == len(cuts):
+        # What HMPO would reach if the robot hid nothing: how much of the goal is in reach.
+        measured += (
+            " (HMPO on the same frames without the robot: "
+            + ", ".join(f"{c:+.0%}" for c in ceiling)
+            + ")"
+        )
     return Goal(name, measured, all(c >= HMPO_REDUCTION for c in cuts))
 
 

@@ -35,6 +35,16 @@ def joint_distance_loss(pred: torch.Tensor, batch: dict[str, torch.Tensor]) -> t
     return (dist * valid).sum() / n.clamp(min=1)
 
 
+def twin_consistency_loss(
+    pred: torch.Tensor, teacher: torch.Tensor, valid: torch.Tensor
+) -> torch.Tensor:
+    """Mean distance (m) over ``valid`` (B, K, J) joints between the predictions ``pred`` of
+    augmented samples and ``teacher``, the same network's prediction on their robot-free
+    twins, without gradient: what the robot hides should not change the forecast."""
+    dist = ((pred - teacher.detach()).pow(2).sum(-1) + 1e-9).sqrt()
+    return (dist * valid).sum() / valid.sum().clamp(min=1)
+
+
 def current_pose_loss(current: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     skel = batch["skeleton"][:, -1].to(current)
     measured = observed_mask(

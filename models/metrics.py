@@ -73,6 +73,27 @@ def occluded_frames(skeleton_visible: torch.Tensor, augmented: torch.Tensor) -> 
     return augmented.bool() & hidden.any(-1)
 
 
+def mean_error_cm(err_m: np.ndarray) -> list[float | None]:
+    """Per horizon, the mean (cm) of the finite entries of (N, K) d_err in metres; None where
+    there are none."""
+    err = np.asarray(err_m, dtype=np.float64) * CM
+    out = []
+    for k in range(err.shape[1]):
+        col = err[:, k][np.isfinite(err[:, k])]
+        out.append(float(col.mean()) if len(col) else None)
+    return out
+
+
+def robot_free_twins(frames: np.ndarray, augmented: np.ndarray, occluded: np.ndarray) -> np.ndarray:
+    """(N,) bool: the original (robot-free) samples of the frames whose augmented sample is
+    occluded. Same frames, same futures, no robot in the images or the skeleton: what an
+    occluded frame costs a model is its error there minus its error on these twins."""
+    frames = np.asarray(frames)
+    augmented = np.asarray(augmented, dtype=bool)
+    occluded = np.asarray(occluded, dtype=bool)
+    return ~augmented & np.isin(frames, frames[occluded & augmented])
+
+
 def _mean_std(values: np.ndarray) -> tuple[float | None, float | None]:
     values = values[np.isfinite(values)]
     if len(values) == 0:
@@ -96,12 +117,14 @@ def summarize(
     horizons: Sequence[float],
     pred_action: np.ndarray | None = None,
     action: np.ndarray | None = None,
+    robot_free: np.ndarray | None = None,
 ) -> dict:
     """All numbers of one model on one dataset from its pooled validation predictions.
 
     ``err_m`` (N, K) d_err in metres; ``occluded`` (N,) bool; ``fold`` (N,) the fold
     each sample was validated in; ``pred_action`` / ``action`` (N,) class indices
-    (``None`` for baselines, which do not classify).
+    (``None`` for baselines, which do not classify); ``robot_free`` (N,) bool the
+    :func:`robot_free_twins` of the occluded frames (None: not known, e.g. synthetic data).
     """
     err = np.asarray(err_m, dtype=np.float64) * CM
     occluded = np.asarray(occluded, dtype=bool)
@@ -109,6 +132,9 @@ def summarize(
     k3 = int(np.argmin(np.abs(np.asarray(horizons) - 3.0)))
     out: dict = {"n_samples": int(len(err)), "n_occluded": int(occluded.sum())}
     subsets = {"": np.ones(len(err), dtype=bool), "_occluded": occluded, "_visible": ~occluded}
+    if robot_free is not None:
+        subsets["_occluded_robot_free"] = np.asarray(robot_free, dtype=bool)
+        out["n_occluded_robot_free"] = int(subsets["_occluded_robot_free"].sum())
     for suffix, keep in subsets.items():
         mean, std = _mean_std(err[keep, k3])
         out[f"err_cm_3s_mean{suffix}"] = mean

@@ -14,6 +14,11 @@ Files written into the output folder:
   skill over the training folds' hidden rate;
 * ``table_occluded_joints.md``: on occluded frames, per model and horizon, the error of the
   joints the robot hides now and of those measured now (pooled over joints);
+* ``table_occlusion_cost.md``: per model and horizon, the error on the occluded frames and on
+  the same frames without the robot (their original samples); per network, the error with
+  its images or its skeleton taken from those twins (:mod:`hmpo.models.occlusion_cost`);
+  and how far below the baseline network's occluded-frame error the best network gets
+  without the robot;
 * ``table_blanking.md``: per network, the 3 s error with its image channels blanked
   (:mod:`hmpo.models.ablation`), all at once and one at a time, and the check that blanking
   makes every variant worse;
@@ -189,6 +194,70 @@ def occluded_joints_table(results: dict) -> str:
                 1,
             )
             lines.append("| " + " | ".join([s["label"]] + cells) + " |")
+    return "\n".join(lines)
+
+
+def occlusion_cost_table(results: dict) -> str:
+    """Per dataset, model and horizon: error (cm) on the occluded frames / on the same
+    frames without the robot, and the best network's robot-free error against the baseline
+    network's occluded one (the most that handling the occlusion could gain)."""
+    horizons = results["horizons_s"]
+    lines = [
+        "Occluded frames with the robot / the same frames without it (their original "
+        "samples: same futures, nothing hidden), error (cm)."
+    ]
+    for name, d in results["datasets"].items():
+        models = d["models"]
+        if not any(s.get("err_cm_by_horizon_occluded_robot_free") for s in models.values()):
+            continue
+        head = [f"{name}"] + [f"{h:g} s" for h in horizons]
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for m in _model_order(results):
+            s = models.get(m)
+            if s is not None:
+                cells = _pair_cells(
+                    s, "err_cm_by_horizon_occluded", "err_cm_by_horizon_occluded_robot_free",
+                    horizons, 1,
+                )  # fmt: skip
+                lines.append("| " + " | ".join([s["label"]] + cells) + " |")
+        swaps = [
+            (s["label"], s)
+            for s in models.values()
+            if s.get("err_cm_by_horizon_occluded_images_from_twin") is not None
+        ]
+        if swaps:
+            lines += [
+                "",
+                "Networks on the occluded frames with one input from the robot-free twin: "
+                "images from the twin / skeleton from the twin (what is left is the cost the "
+                "other input carries), error (cm).",
+                "",
+                "| " + " | ".join(head) + " |",
+                "|" + "---|" * len(head),
+            ]
+            for label, s in swaps:
+                cells = _pair_cells(
+                    s, "err_cm_by_horizon_occluded_images_from_twin",
+                    "err_cm_by_horizon_occluded_skeleton_from_twin", horizons, 1,
+                )  # fmt: skip
+                lines.append("| " + " | ".join([label] + cells) + " |")
+        base = models.get("baseline", {}).get("err_cm_by_horizon_occluded")
+        nets = [
+            s["err_cm_by_horizon_occluded_robot_free"]
+            for s in models.values()
+            if s["kind"] == "network" and s.get("err_cm_by_horizon_occluded_robot_free")
+        ]
+        if base and nets:
+            best = [min((n[k] for n in nets if n[k] is not None), default=None)
+                    for k in range(len(horizons))]  # fmt: skip
+            cells = [
+                format_number(relative_reduction(b, o), 0) for b, o in zip(best, base, strict=True)
+            ]
+            lines += [
+                "",
+                "Best network without the robot, % below the baseline network with it: "
+                + ", ".join(f"{h:g} s {c}%" for h, c in zip(horizons, cells, strict=True)),
+            ]
     return "\n".join(lines)
 
 
@@ -469,6 +538,7 @@ def write_report(results: dict, out_dir: str | os.PathLike) -> dict[str, Path]:
         ("table_accuracy", accuracy_table),
         ("table_occlusion", occlusion_table),
         ("table_occluded_joints", occluded_joints_table),
+        ("table_occlusion_cost", occlusion_cost_table),
         ("table_blanking", blanking_table),
         ("table_probe", probe_table),
         ("table_goals", goals_table),

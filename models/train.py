@@ -50,13 +50,19 @@ from hmpo.models.checkpoint import CHECKPOINT, find_checkpoint, save_checkpoint,
 from hmpo.models.config import Config, load_config
 from hmpo.models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
 from hmpo.models.factory import build_encoder, build_model
-from hmpo.models.features import DEFAULT_CACHE, SampleStore, encoder_digest
+from hmpo.models.features import (
+    DEFAULT_CACHE,
+    SampleStore,
+    encoder_digest,
+    sample_frames,
+    twin_samples,
+)
 from hmpo.models.loading import default_out, load_model_state, model_state
 
 # Re-exported for code written when it lived here; the project imports it from
 # hmpo.models.loading, which does not import the trainer.
 from hmpo.models.loading import load_trained as load_trained
-from hmpo.models.losses import hmpo_loss, joint_valid_mask
+from hmpo.models.losses import hmpo_loss, joint_valid_mask, twin_consistency_loss
 from hmpo.models.metrics import error_distance
 from hmpo.models.network import HMPONet
 from hmpo.models.variants import get_variant
@@ -119,12 +125,24 @@ class _Data:
                 dist.barrier()
             if rank != 0:
                 store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
+        self.twins = None
+        if config.loss.twin_consistency and not self.cached:
+            raise ValueError(
+                "loss.twin_consistency needs cached features (a frozen backbone with "
+                "backbone.cache_features = true): the twins are looked up in the feature store"
+            )
         if self.cached:
             self.n_joints, self.classes = store.n_joints, store.classes
+            self.store, self.channels = store, channels
+            if config.loss.twin_consistency:
+                frames = sample_frames(source, store)
+                if frames is None:
+                    raise ValueError(f"loss.twin_consistency: {source} has no frames to pair")
+                self.twins = twin_samples(frames, store.meta["augmented"].numpy())
             train_idx, val_idx = store.indices("train", fold), store.indices("val", fold)
             self.n_train = len(train_idx)
             self.sampler = make_sampler(len(train_idx), config.train.seed, True, rank, world)
-            self.train = CachedBatches(store, train_idx, channels, bs, self.sampler)
+            self.train = CachedBatches(store, train_idx, channels, bs, self.sampler, self.twins)
             self.val = CachedBatches(store, val_idx, channels, config.eval.batch_size)
             self.prior_batches = CachedBatches(store, train_idx, (), 512)
             self.norm_batches = CachedBatches(store, train_idx, channels, 512)
@@ -144,6 +162,18 @@ class _Data:
 
     def set_epoch(self, epoch: int) -> None:
         self.sampler.set_epoch(epoch)
+
+    def twin_term(self, model: HMPONet, out: dict, batch: dict, device) -> torch.Tensor:
+        """:func:`twin_consistency_loss` of the batch's samples that have a robot-free twin
+        (the twins are training samples too: same frame, same sequence, same fold)."""
+        rows = torch.nonzero(batch["twin_position"] >= 0).squeeze(1)
+        if len(rows) == 0:
+            return out["joints"].sum() * 0.0
+        twins = self.store.batch(batch["twin_position"][rows].cpu().numpy(), self.channels)
+        with torch.no_grad():
+            teacher = model(to_device(twins, device))["joints"]
+        valid = joint_valid_mask(batch)[rows]
+        return twin_consistency_loss(out["joints"][rows], teacher, valid)
 
 
 def validate(model: HMPONet, batches, device, config: Config) -> dict[str, float]:
@@ -280,6 +310,8 @@ def train_run(
             batch = to_device(batch, dev)
             out_ = net(batch)
             loss, _ = hmpo_loss(out_, batch, config.loss)
+            if data.twins is not None:
+                loss = loss + config.loss.twin_consistency * data.twin_term(model, out_, batch, dev)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.train.grad_clip:

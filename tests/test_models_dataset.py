@@ -115,6 +115,18 @@ def test_train_resume_and_one_fold_of_cross_validation(manifests, tmp_path):
     assert len(hmpo["occlusion_auc_by_horizon"]) == len(config.data.horizons)
     assert len(hmpo["blanked"]["drop_cm_by_horizon"]) == len(config.data.horizons)
     assert "joints_2d" in (tmp_path / "eval" / "table_probe.md").read_text()
+    # Every occluded frame has its robot-free twin (its original sample) in the same fold.
+    for name, m in saved["datasets"]["demo"]["models"].items():
+        assert m["n_occluded"] > 0 and m["n_occluded_robot_free"] == m["n_occluded"], name
+        free, occluded = m["err_cm_by_horizon_occluded_robot_free"], m["err_cm_by_horizon_occluded"]
+        # Same frames, same futures: a horizon has a future in both or in neither.
+        assert [e is None for e in free] == [e is None for e in occluded], name
+        assert free[0] > 0, name
+        if m["kind"] == "network":  # the twin swap of hmpo.models.occlusion_cost
+            for what in ("images", "skeleton"):
+                swapped = m[f"err_cm_by_horizon_occluded_{what}_from_twin"]
+                assert [e is None for e in swapped] == [e is None for e in occluded], name
+    assert "without" in (tmp_path / "eval" / "table_occlusion_cost.md").read_text()
 
 
 def test_the_same_product_in_another_clone_keeps_its_caches(tmp_path):
@@ -127,3 +139,79 @@ def test_the_same_product_in_another_clone_keeps_its_caches(tmp_path):
     assert source_digest(str(tmp_path / "one")) == source_digest(str(tmp_path / "two"))
     (tmp_path / "two" / "info.json").write_text(json.dumps(dict(info, sequences=[])))
     assert source_digest(str(tmp_path / "one")) != source_digest(str(tmp_path / "two"))
+
+
+def test_twin_consistency_pairs_each_augmented_sample_with_its_frames_original(manifests, tmp_path):
+    import numpy as np
+
+    from hmpo.loaders.dataset import OcclusionDataset
+    from hmpo.models.features import sample_frames, twin_samples
+
+    config = load_config("tiny", {"train.epochs": 1, "loss.twin_consistency": 1.0})
+    store = SampleStore.load_or_build(manifests, config, {}, tmp_path / "cache", "cpu", _quiet)
+    frames = sample_frames(manifests, store)
+    augmented = store.meta["augmented"].numpy()
+    twins = twin_samples(frames, augmented)
+    assert augmented.any() and (~augmented).any()
+    assert (twins[~augmented] == -1).all() and (twins[augmented] >= 0).all()
+    assert not augmented[twins[augmented]].any()  # the twins are original samples
+    assert np.array_equal(frames[twins[augmented]], frames[augmented])  # of the same frame
+    assert np.array_equal(store.folds[twins[augmented]], store.folds[augmented])
+    ds = OcclusionDataset(manifests, split="all", history=config.data.history)
+    a = int(np.flatnonzero(augmented)[0])
+    torch.testing.assert_close(  # same frame, same future
+        ds[int(twins[a])]["future_joints"], ds[a]["future_joints"], equal_nan=True
+    )
+    # The term trains the network: one epoch with it ends elsewhere than one without.
+    states = {}
+    for weight in (0.0, 1.0):
+        cfg = load_config("tiny", {"train.epochs": 1, "loss.twin_consistency": weight})
+        run = tmp_path / f"twin{weight}"
+        train_run(manifests, cfg, "hmpo", 0, run, "cpu", tmp_path / "cache", log=_quiet)
+        states[weight] = torch.load(run / "checkpoint.pt", weights_only=True)["model"]
+    changed = [k for k in states[0.0] if not torch.equal(states[0.0][k], states[1.0][k])]
+    assert changed
+    with pytest.raises(ValueError, match="no frames to pair"):
+        train_run("synthetic:16", config, "hmpo", 0, tmp_path / "s", "cpu", tmp_path / "c",
+                  log=_quiet)  # fmt: skip
+    trainable = load_config("tiny", {"loss.twin_consistency": 1.0, "backbone.trainable": True})
+    with pytest.raises(ValueError, match="needs cached features"):
+        train_run(manifests, trainable, "hmpo", 0, tmp_path / "t", "cpu", tmp_path / "c",
+                  log=_quiet)  # fmt: skip
+
+
+def test_the_twin_swap_takes_exactly_one_input_from_the_robot_free_sample(manifests, tmp_path):
+    import numpy as np
+
+    from hmpo.models.features import sample_frames, twin_samples
+    from hmpo.models.loading import load_trained
+    from hmpo.models.metrics import occluded_frames
+    from hmpo.models.occlusion_cost import swapped_errors, twin_swapped
+    from hmpo.models.variants import get_variant
+
+    config = load_config("tiny")
+    channels = get_variant("hmpo").image_channels
+    encoders = {c: build_encoder(config, c) for c in channels}
+    store = SampleStore.load_or_build(manifests, config, encoders, tmp_path, "cpu", _quiet)
+    twins = twin_samples(sample_frames(manifests, store), store.meta["augmented"].numpy())
+    occluded = occluded_frames(store.meta["skeleton_visible"], store.meta["augmented"]).numpy()
+    rows = np.flatnonzero(occluded)[:8]
+    assert len(rows) > 0
+    run = tmp_path / "run"  # one epoch: an untrained joint head ignores the images
+    train_run(manifests, config, "hmpo", 0, run, "cpu", tmp_path, stop_after=1, log=_quiet)
+    model = load_trained(run, config, "hmpo").eval()
+    batch, twin = store.batch(rows, channels), store.batch(twins[rows], channels)
+    with torch.no_grad():
+        both = model(twin_swapped(twin_swapped(batch, twin, "images"), twin, "skeleton"))
+        torch.testing.assert_close(both["joints"], model(twin)["joints"])
+        for what in ("images", "skeleton"):  # each input alone changes the forecast
+            one = model(twin_swapped(batch, twin, what))["joints"]
+            assert not torch.equal(one, model(batch)["joints"]), what
+    errors = swapped_errors(model, store, rows, twins, channels, torch.device("cpu"), 3)
+    assert set(errors) == {"images", "skeleton"}
+    assert errors["images"].shape == (len(rows), len(config.data.horizons))
+    with pytest.raises(KeyError, match="unknown twin swap"):
+        twin_swapped(batch, twin, "depth")
+    with pytest.raises(ValueError, match="without a robot-free twin"):
+        swapped_errors(model, store, np.flatnonzero(twins < 0)[:2], twins, channels,
+                       torch.device("cpu"), 3)  # fmt: skip

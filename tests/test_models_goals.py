@@ -88,3 +88,13 @@ def test_missing_parts_are_not_measured_rather_than_met():
     assert (
         met["HMPO below the baseline network on occluded frames by >= 15% at 0.5, 1, 1.5 s"] is None
     )
+
+
+def test_the_hmpo_goal_says_what_hmpo_reaches_without_the_robot():
+    r = _results()
+    hmpo = r["datasets"]["demo"]["models"]["hmpo"]
+    hmpo["err_cm_by_horizon_occluded_robot_free"] = [15, 30, 45, 50, 58, 64]
+    (goal,) = [g for g in goals(r, "demo") if g.goal.startswith("HMPO below")]
+    # Baseline occluded 30 / 40 / 50: robot-free HMPO is 50%, 25%, 10% below it.
+    assert goal.measured.endswith("(HMPO on the same frames without the robot: +50%, +25%, +10%)")
+    assert goal.met  # the verdict stays on the occluded frames

@@ -112,3 +112,17 @@ def test_joint_split_groups_by_the_current_frames_visibility():
     assert split["measured_n"].tolist() == [[2, 2]]
     torch.testing.assert_close(split["hidden_sum"], torch.full((1, 2), 0.20, dtype=torch.float64))
     torch.testing.assert_close(split["measured_sum"], torch.full((1, 2), 0.04, dtype=torch.float64))
+
+
+def test_robot_free_twins_are_the_original_samples_of_the_occluded_frames():
+    from hmpo.models.metrics import robot_free_twins
+
+    # Frames 0-2, each as an original and an augmented sample; frame 1's augmented one is
+    # occluded, frame 2's original one is marked occluded too (it cannot be: no robot).
+    frames = np.array([0, 0, 1, 1, 2, 2])
+    augmented = np.array([False, True, False, True, False, True])
+    occluded = np.array([False, False, False, True, True, False])
+    assert robot_free_twins(frames, augmented, occluded).tolist() == [
+        False, False, True, False, False, False,
+    ]  # fmt: skip
+    assert not robot_free_twins(frames, augmented, np.zeros(6, dtype=bool)).any()
