@@ -18,7 +18,15 @@ from hmpo.closedloop.report import claims_text as loop_claims_text
 from hmpo.formatting import format_number
 from hmpo.loaders.motion import motion_table
 from hmpo.models.goals import goals_table
-from hmpo.models.report import VERDICT_RULE, blanking_table, occlusion_table, probe_table, verdict
+from hmpo.models.report import (
+    VERDICT_RULE,
+    blanking_table,
+    occluded_joints_table,
+    occlusion_cost_table,
+    occlusion_table,
+    probe_table,
+    verdict,
+)
 from hmpo.models.report import claims_text as eval_claims_text
 from hmpo.reference import PAPER, PAPER_ACCURACY_OCCLUDED, PAPER_TABLE_I, REAL_MOTION
 
@@ -157,14 +165,20 @@ def _read(path: Path) -> str | None:
 
 
 def diagnostics_section(runs: Path, ev: dict | None) -> list[str]:
-    """Lines of the section on what the networks read: the occlusion head's AUC and Brier
-    skill, the error with the images blanked, and the feature probes (the evaluation's
-    ``table_occlusion.md``, ``table_blanking.md``, ``table_probe.md``, or the same tables
-    from ``results.json`` when the files are missing; a missing part is said to be)."""
-    parts = ["## What the networks read: occlusion head, blanked images, feature probes", ""]
+    """Lines of the section on what the networks read: the goal checks, the occlusion head's
+    AUC and Brier skill, what an occluded frame costs (hidden / measured joints, the
+    robot-free twins), the error with the images blanked, and the feature probes (the
+    evaluation's ``table_*.md``, or the same tables from ``results.json`` when the files are
+    missing; a missing part is said to be)."""
+    parts = [
+        "## What the networks read: occlusion head, occlusion cost, blanked images, probes",
+        "",
+    ]
     for file, table, what in (
         ("table_goals.md", goals_table, "goal checks"),
         ("table_occlusion.md", occlusion_table, "occlusion-head scores"),
+        ("table_occluded_joints.md", occluded_joints_table, "hidden / measured joint errors"),
+        ("table_occlusion_cost.md", occlusion_cost_table, "occlusion cost"),
         ("table_blanking.md", blanking_table, "input blanking"),
         ("table_probe.md", probe_table, "feature probes"),
     ):

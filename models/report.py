@@ -206,10 +206,15 @@ def occlusion_cost_table(results: dict) -> str:
         "Occluded frames with the robot / the same frames without it (their original "
         "samples: same futures, nothing hidden), error (cm)."
     ]
-    for name, d in results["datasets"].items():
+    measured = [
+        (name, d)
+        for name, d in results["datasets"].items()
+        if any(s.get("err_cm_by_horizon_occluded_robot_free") for s in d["models"].values())
+    ]
+    if not measured:
+        lines += ["", "_No robot-free twins in this evaluation (synthetic data has none)._"]
+    for name, d in measured:
         models = d["models"]
-        if not any(s.get("err_cm_by_horizon_occluded_robot_free") for s in models.values()):
-            continue
         head = [f"{name}"] + [f"{h:g} s" for h in horizons]
         lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for m in _model_order(results):

@@ -155,7 +155,8 @@ def test_demo_report_section_reads_the_tables_or_says_they_are_missing(tmp_path)
 
     (tmp_path / "eval").mkdir()
     missing = "\n".join(diagnostics_section(tmp_path, None))
-    assert missing.count("_No ") == 4  # goals, occlusion head, blanking, probes
+    # goals, occlusion head, hidden / measured joints, occlusion cost, blanking, probes
+    assert missing.count("_No ") == 6
     (tmp_path / "eval" / "table_probe.md").write_text("| channel | joints_2d |\n")
     models = {"hmpo": {**_net("HMPO", 40.0, 1.0), "occlusion_auc_by_horizon": [0.75]}}
     ev = {"horizons_s": [3.0], "datasets": {"demo": {"models": models}}}

@@ -191,3 +191,6 @@ def test_cross_validation_writes_tables_plots_and_results(tmp_path):
         h > c for h, c in zip(cv["err_cm_by_horizon_occluded_hidden_joints"], cv[key], strict=True)
     )
     assert "HMPO" in (out / "table_occluded_joints.md").read_text()
+    # Synthetic samples have no frames, so no robot-free twins: said, not left blank.
+    assert "No robot-free twins" in (out / "table_occlusion_cost.md").read_text()
+    assert all("n_occluded_robot_free" not in m for m in models.values())
