@@ -131,3 +131,12 @@ def history_dt(dataset: Dataset) -> float:
 def collate(samples: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
     """Stack a list of sample dicts (what the default collate does, without its overhead)."""
     return {k: torch.stack([s[k] for s in samples]) for k in samples[0]}
+
+
+def twin_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
+    """(N,) for every augmented sample the position of the original (robot-free) sample of
+    its frame, -1 for original samples and frames without one."""
+    augmented = np.asarray(augmented, dtype=bool)
+    original = np.full(int(frames.max()) + 1 if len(frames) else 0, -1, dtype=np.int64)
+    original[frames[~augmented]] = np.flatnonzero(~augmented)
+    return np.where(augmented, original[frames], -1)

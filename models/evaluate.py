@@ -41,9 +41,9 @@ from hmpo.models.baselines import (
 )
 from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_device
 from hmpo.models.config import Config, load_config
-from hmpo.models.data import dataset_name, is_synthetic, make_dataset
+from hmpo.models.data import dataset_name, is_synthetic, make_dataset, twin_samples
 from hmpo.models.factory import build_encoder
-from hmpo.models.features import DEFAULT_CACHE, SampleStore, sample_frames, twin_samples
+from hmpo.models.features import DEFAULT_CACHE, SampleStore, sample_frames
 from hmpo.models.goals import goals, goals_table
 from hmpo.models.loading import default_out, load_trained
 from hmpo.models.losses import joint_valid_mask

@@ -100,15 +100,6 @@ def sample_frames(source: str, store: SampleStore) -> np.ndarray | None:
     return ManifestIndex(source, verify=False).row_frame[store.meta["index"].numpy()]
 
 
-def twin_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
-    """(N,) for every augmented sample the position of the original (robot-free) sample of
-    its frame, -1 for original samples and frames without one."""
-    augmented = np.asarray(augmented, dtype=bool)
-    original = np.full(int(frames.max()) + 1 if len(frames) else 0, -1, dtype=np.int64)
-    original[frames[~augmented]] = np.flatnonzero(~augmented)
-    return np.where(augmented, original[frames], -1)
-
-
 class SampleStore:
     """All samples of one source: non-image fields and frozen features per image channel."""
 

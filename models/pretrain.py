@@ -16,7 +16,10 @@ on its feature vector, so that the cached features are linearly readable for:
 
 Every channel learns every task from its own image; the occlusion images hold the robot
 only, so they can learn the mask and, from where the arm lies in the person's crop, the
-occlusion, but not the joints. The heads are discarded; the weights file keeps the
+occlusion, but not the joints. With ``--see-through`` the colour and depth encoders learn
+the frame without the robot instead: an augmented frame's thumbnail target is its original
+row's (same frame, no robot), and the robot tasks (occlusion, robot mask) are left to the
+occlusion channels, so that the robot moves these features as little as it can. The heads are discarded; the weights file keeps the
 encoders, the configuration they fit (width, features, crop) and the content digests of
 the pretraining sequences, which :func:`check_disjoint` compares with every evaluated
 source: a source sharing a sequence with the pretraining split is refused.
@@ -45,7 +48,7 @@ from tqdm import tqdm
 from hmpo.atomic import atomic_write_bytes
 from hmpo.command import add_set_option
 from hmpo.models.config import Config, DataConfig, load_config
-from hmpo.models.data import collate, dataset_name, make_dataset, source_digest
+from hmpo.models.data import collate, dataset_name, make_dataset, source_digest, twin_samples
 from hmpo.models.network import ImageEncoder
 from hmpo.models.probe import probe_targets
 from hmpo.models.variants import IMAGE_CHANNELS
@@ -234,10 +237,16 @@ def _masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -
     return ((pred - target) ** 2 * valid).sum() / valid.sum().clamp(min=1)
 
 
-def proxy_loss(out: dict[str, torch.Tensor], t: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+# The tasks about the robot itself; ``--see-through`` leaves them to the occlusion channels.
+ROBOT_TASKS = ("occlusion", "robot_mask")
+
+
+def proxy_loss(
+    out: dict[str, torch.Tensor], t: dict[str, torch.Tensor], robot_tasks: bool = True
+) -> dict[str, torch.Tensor]:
     occ_valid = t["occlusion_valid"].to(out["occlusion"])
     occ = F.binary_cross_entropy_with_logits(out["occlusion"], t["occlusion"], reduction="none")
-    return {
+    parts = {
         # Crop widths are ~0.1-1; x10 puts the 2D error on the scale of the other terms.
         "joints_2d": 10.0 * _masked_mse(out["joints_2d"], t["joints_2d"], t["joints_2d_valid"]),
         "joint_depth": 10.0
@@ -246,6 +255,22 @@ def proxy_loss(out: dict[str, torch.Tensor], t: dict[str, torch.Tensor]) -> dict
         "robot_mask": F.binary_cross_entropy_with_logits(out["robot_mask"], t["robot_mask"]),
         "thumbnail": 10.0 * F.mse_loss(out["thumbnail"], t["thumbnail"]),
     }
+    return parts if robot_tasks else {k: v for k, v in parts.items() if k not in ROBOT_TASKS}
+
+
+def sees_through(channel: str, see_through: bool) -> bool:
+    """Whether ``channel``'s encoder learns the robot-free image (``--see-through``): the
+    colour and depth channels do, the occlusion channels (the robot alone) never."""
+    return see_through and not channel.startswith("occlusion")
+
+
+def robot_free_rows(dataset) -> np.ndarray:
+    """(N,) per sample of ``dataset`` (one per manifest row) the sample whose image is the
+    same frame without the robot: its original row's, itself for an original row."""
+    rows = np.asarray(dataset.rows)
+    frames = dataset.index.row_frame[rows]
+    twins = twin_samples(frames, dataset.index.augmented[rows])
+    return np.where(twins >= 0, twins, np.arange(len(rows)))
 
 
 def thumbnails(channel: str, frames: torch.Tensor) -> torch.Tensor:
@@ -275,13 +300,19 @@ def train_encoder(
     epochs: int,
     n_joints: int,
     log=print,
+    thumbnail_from: np.ndarray | None = None,
 ) -> tuple[ImageEncoder, list[dict]]:
-    """One channel's encoder, trained from its seeded initialisation on ``train_idx``."""
+    """One channel's encoder, trained from its seeded initialisation on ``train_idx``.
+
+    ``thumbnail_from`` (N,): the sample whose thumbnail each sample learns
+    (:func:`robot_free_rows`), and then without the robot tasks (``--see-through``)."""
     from hmpo.models.factory import build_encoder  # here: the factory imports this module
 
     plain = dataclasses.replace(config.backbone, weights=None, pretrained=None)
     encoder = build_encoder(dataclasses.replace(config, backbone=plain), channel)
     small = thumbnails(channel, frames)
+    if thumbnail_from is not None:
+        small = small[torch.as_tensor(thumbnail_from)]
     heads = ProxyHeads(config.backbone.features, n_joints, small.shape[1])
     params = list(encoder.parameters()) + list(heads.parameters())
     opt = torch.optim.AdamW(params, lr=2e-3, weight_decay=1e-4)
@@ -299,7 +330,7 @@ def train_encoder(
             out = heads(encoder(_as_input(channel, frames[idx]))[:, 0])
             batch_targets = {k: v[idx] for k, v in targets.items()}
             batch_targets["thumbnail"] = small[idx]
-            parts = proxy_loss(out, batch_targets)
+            parts = proxy_loss(out, batch_targets, robot_tasks=thumbnail_from is None)
             loss = sum(parts.values())
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -322,8 +353,11 @@ def pretrain(
     epochs: int = 8,
     channels: Sequence[str] = IMAGE_CHANNELS,
     log=print,
+    see_through: bool = False,
 ) -> dict:
-    """Pretrain one encoder per channel on ``source`` and write the weights file ``out``."""
+    """Pretrain one encoder per channel on ``source`` and write the weights file ``out``;
+    ``see_through``: the colour and depth encoders learn the robot-free image
+    (:func:`sees_through`)."""
     digests = sequence_digests(source)
     for other in disjoint_from:
         check_disjoint(digests, other)
@@ -337,8 +371,9 @@ def pretrain(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.train.seed)
         for c in channels:
+            source_rows = robot_free_rows(ds) if sees_through(c, see_through) else None
             enc, hist = train_encoder(
-                c, frames[c], targets, all_idx, config, epochs, ds.n_joints, log
+                c, frames[c], targets, all_idx, config, epochs, ds.n_joints, log, source_rows
             )
             encoders[c] = {k: v.detach().half() for k, v in enc.backbone.state_dict().items()}
             histories[c] = hist
@@ -360,6 +395,7 @@ def pretrain(
             "render_s": round(render_s, 1),
             "total_s": round(time.perf_counter() - start, 1),
             "tasks": ["joints_2d", "joint_depth", "occlusion", "robot_mask", "thumbnail"],
+            "see_through": [c for c in channels if sees_through(c, see_through)],
         },
     }
     out = Path(out)
@@ -380,6 +416,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--channels", nargs="+", default=list(IMAGE_CHANNELS))
+    p.add_argument("--see-through", action="store_true",
+                   help="colour and depth encoders learn the frame without the robot (its "
+                        "original row's thumbnail) and leave the robot tasks to the occlusion "
+                        "channels")  # fmt: skip
     add_set_option(p, "config override, e.g. train.seed=1")
     return p
 
@@ -389,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     config = load_config(args.config, dict(args.set))
     try:
-        pretrain(args.manifests, config, args.out, args.disjoint_from, args.epochs, args.channels)
+        pretrain(args.manifests, config, args.out, args.disjoint_from, args.epochs, args.channels,
+                 see_through=args.see_through)  # fmt: skip
     except LeakError as exc:
         raise SystemExit(f"hmpo pretrain: {exc}") from None
     return 0

@@ -48,14 +48,19 @@ from hmpo.models.batches import (
 )
 from hmpo.models.checkpoint import CHECKPOINT, find_checkpoint, save_checkpoint, set_rng_state
 from hmpo.models.config import Config, load_config
-from hmpo.models.data import SYNTHETIC_PREFIX, dataset_name, make_dataset, source_digest
+from hmpo.models.data import (
+    SYNTHETIC_PREFIX,
+    dataset_name,
+    make_dataset,
+    source_digest,
+    twin_samples,
+)
 from hmpo.models.factory import build_encoder, build_model
 from hmpo.models.features import (
     DEFAULT_CACHE,
     SampleStore,
     encoder_digest,
     sample_frames,
-    twin_samples,
 )
 from hmpo.models.loading import default_out, load_model_state, model_state
 

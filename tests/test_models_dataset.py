@@ -145,7 +145,8 @@ def test_twin_consistency_pairs_each_augmented_sample_with_its_frames_original(m
     import numpy as np
 
     from hmpo.loaders.dataset import OcclusionDataset
-    from hmpo.models.features import sample_frames, twin_samples
+    from hmpo.models.data import twin_samples
+    from hmpo.models.features import sample_frames
 
     config = load_config("tiny", {"train.epochs": 1, "loss.twin_consistency": 1.0})
     store = SampleStore.load_or_build(manifests, config, {}, tmp_path / "cache", "cpu", _quiet)
@@ -183,7 +184,8 @@ def test_twin_consistency_pairs_each_augmented_sample_with_its_frames_original(m
 def test_the_twin_swap_takes_exactly_one_input_from_the_robot_free_sample(manifests, tmp_path):
     import numpy as np
 
-    from hmpo.models.features import sample_frames, twin_samples
+    from hmpo.models.data import twin_samples
+    from hmpo.models.features import sample_frames
     from hmpo.models.loading import load_trained
     from hmpo.models.metrics import occluded_frames
     from hmpo.models.occlusion_cost import swapped_errors, twin_swapped

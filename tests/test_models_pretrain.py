@@ -128,3 +128,39 @@ def test_thumbnails_are_area_averages_in_the_dataset_units():
     assert torch.all(small[1, :, THUMBNAIL // 2 :] == 0)
     depth = torch.full((1, 1, 16, 16), 30.0).half()  # beyond the 10 m background: clipped
     assert torch.allclose(thumbnails("depth", depth), torch.full((1, 64), 10.0 / 3.0))
+
+
+def test_see_through_encoders_learn_the_frame_without_the_robot(sources, tmp_path):
+    import numpy as np
+
+    from hmpo.models.data import make_dataset
+    from hmpo.models.pretrain import proxy_loss, robot_free_rows, sees_through
+
+    config = load_config("tiny", {})
+    ds = make_dataset(sources["pretrain"], "all", 0, ("colour",), config.data)
+    rows = robot_free_rows(ds)
+    manifest_rows = np.asarray(ds.rows)
+    augmented = ds.index.augmented[manifest_rows]
+    assert augmented.any() and (~augmented).any()
+    assert np.array_equal(rows[~augmented], np.flatnonzero(~augmented))  # their own image
+    assert not augmented[rows[augmented]].any()  # an original row's image ...
+    frames = ds.index.row_frame[manifest_rows]
+    assert np.array_equal(frames[rows], frames)  # ... of the same frame
+    # The occlusion channels show the robot alone: they never see through it.
+    assert sees_through("colour", True) and sees_through("depth", True)
+    assert not sees_through("occlusion_colour", True) and not sees_through("colour", False)
+    out = {k: torch.zeros(2, n) for k, n in
+           (("joints_2d", 4), ("joint_depth", 2), ("occlusion", 2), ("robot_mask", 16),
+            ("thumbnail", 3))}  # fmt: skip
+    t = {**out, "joints_2d_valid": torch.ones(2, 4), "joint_depth_valid": torch.ones(2, 2),
+         "occlusion_valid": torch.ones(2, 2)}  # fmt: skip
+    assert set(proxy_loss(out, t, robot_tasks=False)) == {"joints_2d", "joint_depth", "thumbnail"}
+    blob = pretrain(
+        sources["pretrain"], config, tmp_path / "see.pt", [sources["eval"]], epochs=1,
+        channels=("colour", "occlusion_depth"), log=_quiet, see_through=True,
+    )  # fmt: skip
+    assert blob["pretraining"]["see_through"] == ["colour"]
+    assert set(blob["pretraining"]["loss_by_epoch"]["colour"][0]) == {
+        "joints_2d", "joint_depth", "thumbnail",
+    }  # fmt: skip
+    assert "robot_mask" in blob["pretraining"]["loss_by_epoch"]["occlusion_depth"][0]
