@@ -354,13 +354,16 @@ def pretrain(
     channels: Sequence[str] = IMAGE_CHANNELS,
     log=print,
     see_through: bool = False,
+    update: str | os.PathLike | None = None,
 ) -> dict:
     """Pretrain one encoder per channel on ``source`` and write the weights file ``out``;
     ``see_through``: the colour and depth encoders learn the robot-free image
-    (:func:`sees_through`)."""
+    (:func:`sees_through`); ``update``: a weights file whose other channels' encoders the
+    output keeps (it must come from the same pretraining sequences and fit the same config)."""
     digests = sequence_digests(source)
     for other in disjoint_from:
         check_disjoint(digests, other)
+    base = None if update is None else _updatable(update, digests, config)
     if config.train.threads:
         torch.set_num_threads(int(config.train.threads))
     start = time.perf_counter()
@@ -377,14 +380,16 @@ def pretrain(
             )
             encoders[c] = {k: v.detach().half() for k, v in enc.backbone.state_dict().items()}
             histories[c] = hist
+    if base is not None:
+        encoders = {**base["encoders"], **encoders}
+        histories = {**base["pretraining"]["loss_by_epoch"], **histories}
+        see = [c for c in base["pretraining"].get("see_through", []) if c not in channels]
+    else:
+        see = []
     blob = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
-        "config": {
-            "width": config.backbone.width,
-            "features": config.backbone.features,
-            "crop": config.data.crop,
-        },
+        "config": _fitted_config(config),
         "encoders": encoders,
         "pretraining": {
             "source": dataset_name(source),
@@ -395,7 +400,8 @@ def pretrain(
             "render_s": round(render_s, 1),
             "total_s": round(time.perf_counter() - start, 1),
             "tasks": ["joints_2d", "joint_depth", "occlusion", "robot_mask", "thumbnail"],
-            "see_through": [c for c in channels if sees_through(c, see_through)],
+            "see_through": see + [c for c in channels if sees_through(c, see_through)],
+            "updated_from": None if update is None else str(update),
         },
     }
     out = Path(out)
@@ -404,6 +410,27 @@ def pretrain(
     atomic_write_bytes(out, buffer.getvalue())
     log(f"pretrain: wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in "
         f"{blob['pretraining']['total_s']:.0f} s")  # fmt: skip
+    return blob
+
+
+def _fitted_config(config: Config) -> dict:
+    return {
+        "width": config.backbone.width,
+        "features": config.backbone.features,
+        "crop": config.data.crop,
+    }
+
+
+def _updatable(path: str | os.PathLike, digests: list[str], config: Config) -> dict:
+    """The weights file ``path`` to update, refused when it was pretrained on other
+    sequences or fits another config (its encoders would not belong with the new ones)."""
+    blob = load_pretrained(path)
+    if sorted(blob["pretraining"]["sequence_digests"]) != sorted(digests):
+        raise ValueError(f"{path}: pretrained on other sequences than this source; not updated")
+    if blob["config"] != _fitted_config(config):
+        raise ValueError(
+            f"{path}: fits {blob['config']}, this config {_fitted_config(config)}; not updated"
+        )
     return blob
 
 
@@ -420,6 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="colour and depth encoders learn the frame without the robot (its "
                         "original row's thumbnail) and leave the robot tasks to the occlusion "
                         "channels")  # fmt: skip
+    p.add_argument("--update", metavar="WEIGHTS",
+                   help="keep this weights file's encoders of the channels not trained now "
+                        "(same pretraining sequences and config)")  # fmt: skip
     add_set_option(p, "config override, e.g. train.seed=1")
     return p
 
@@ -430,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config(args.config, dict(args.set))
     try:
         pretrain(args.manifests, config, args.out, args.disjoint_from, args.epochs, args.channels,
-                 see_through=args.see_through)  # fmt: skip
+                 see_through=args.see_through, update=args.update)  # fmt: skip
     except LeakError as exc:
         raise SystemExit(f"hmpo pretrain: {exc}") from None
     return 0

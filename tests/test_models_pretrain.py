@@ -130,7 +130,7 @@ def test_thumbnails_are_area_averages_in_the_dataset_units():
     assert torch.allclose(thumbnails("depth", depth), torch.full((1, 64), 10.0 / 3.0))
 
 
-def test_see_through_encoders_learn_the_frame_without_the_robot(sources, tmp_path):
+def test_see_through_encoders_learn_the_frame_without_the_robot(sources, weights, tmp_path):
     import numpy as np
 
     from hmpo.models.data import make_dataset
@@ -155,12 +155,22 @@ def test_see_through_encoders_learn_the_frame_without_the_robot(sources, tmp_pat
     t = {**out, "joints_2d_valid": torch.ones(2, 4), "joint_depth_valid": torch.ones(2, 2),
          "occlusion_valid": torch.ones(2, 2)}  # fmt: skip
     assert set(proxy_loss(out, t, robot_tasks=False)) == {"joints_2d", "joint_depth", "thumbnail"}
+    # Only the colour encoder retrained, see-through; the file's occlusion-depth one kept.
+    base_path, base = weights
     blob = pretrain(
         sources["pretrain"], config, tmp_path / "see.pt", [sources["eval"]], epochs=1,
-        channels=("colour", "occlusion_depth"), log=_quiet, see_through=True,
+        channels=("colour",), log=_quiet, see_through=True, update=base_path,
     )  # fmt: skip
     assert blob["pretraining"]["see_through"] == ["colour"]
     assert set(blob["pretraining"]["loss_by_epoch"]["colour"][0]) == {
         "joints_2d", "joint_depth", "thumbnail",
     }  # fmt: skip
     assert "robot_mask" in blob["pretraining"]["loss_by_epoch"]["occlusion_depth"][0]
+    stored = torch.load(tmp_path / "see.pt", weights_only=True)["encoders"]
+    kept, old = stored["occlusion_depth"], base["encoders"]["occlusion_depth"]
+    assert all(torch.equal(kept[k], old[k]) for k in old)
+    assert not all(torch.equal(stored["colour"][k], base["encoders"]["colour"][k]) for k in kept)
+    with pytest.raises(ValueError, match="other sequences"):
+        pretrain(sources["eval"], config, tmp_path / "x.pt", epochs=1, channels=("colour",),
+                 log=_quiet, update=base_path)  # fmt: skip
+    assert not (tmp_path / "x.pt").exists()
