@@ -34,6 +34,8 @@ import numpy as np
 import torch
 from scipy.stats import rankdata
 
+from hmpo.models.data import twin_samples
+
 CM = 100.0
 
 
@@ -88,10 +90,12 @@ def robot_free_twins(frames: np.ndarray, augmented: np.ndarray, occluded: np.nda
     """(N,) bool: the original (robot-free) samples of the frames whose augmented sample is
     occluded. Same frames, same futures, no robot in the images or the skeleton: what an
     occluded frame costs a model is its error there minus its error on these twins."""
-    frames = np.asarray(frames)
     augmented = np.asarray(augmented, dtype=bool)
-    occluded = np.asarray(occluded, dtype=bool)
-    return ~augmented & np.isin(frames, frames[occluded & augmented])
+    twins = twin_samples(np.asarray(frames), augmented)
+    chosen = twins[np.asarray(occluded, dtype=bool) & augmented]
+    out = np.zeros(len(augmented), dtype=bool)
+    out[chosen[chosen >= 0]] = True
+    return out
 
 
 def _mean_std(values: np.ndarray) -> tuple[float | None, float | None]:
