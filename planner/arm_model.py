@@ -1,9 +1,10 @@
 """Planning view of the shared robot model: fast batched FK of the link boxes and their Jacobians.
 
-Nothing here is a second copy of the Fetch: :class:`ArmModel` reads every joint origin, axis,
-limit and collision box from the :class:`hmpo.robot.FetchRobot` it is given (through
-``robot.description`` for the joint origins/axes) and only re-lays them as flat arrays for a
-numba kernel. ``tests/test_planner_arm_model.py`` checks it against ``robot.fk``.
+Nothing here is a second copy of the Fetch: :class:`ArmModel` takes the joint origins and axes
+from the robot model's :class:`hmpo.robot.compiled_fk.CompiledChain` (the compiled FK the
+renderer uses too) and every limit and collision box from the :class:`hmpo.robot.RobotModel`
+it is given, re-laid as flat arrays for numba kernels. ``tests/test_planner_arm_model.py``
+checks it against ``robot.fk``.
 
 The planner moves a subset of the joint vector (the 7 arm joints by default); the others
 (torso, head) are held at the values of a reference configuration, so the head camera and the
@@ -18,69 +19,18 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-_REVOLUTE, _PRISMATIC, _FIXED = 0, 1, 2
+from hmpo.robot.compiled_fk import FIXED, PRISMATIC, chain_frames
+
 # Half size (m) of the keep-out cube around the head camera's optical centre.
 CAMERA_KEEPOUT = 0.06
 
 
 @njit(cache=True)
-def _fk_kernel(q, parent, origin, qslot, jtype, axis, box_link, box_pose, centers, rots, frames):
-    # q (S, nq) full joint vectors -> frames (S, F, 4, 4), box centres (S, B, 3), rots (S, B, 3, 3)
-    S = q.shape[0]
-    F = parent.shape[0]
+def _box_kernel(frames, box_link, box_pose, centers, rots):
+    # frames (S, F, 4, 4) link poses -> box centres (S, B, 3), rotations (S, B, 3, 3)
+    S = frames.shape[0]
     B = box_link.shape[0]
-    local = np.empty((4, 4))
     for s in range(S):
-        for f in range(F):
-            if parent[f] < 0:
-                for i in range(4):
-                    for j in range(4):
-                        frames[s, f, i, j] = 1.0 if i == j else 0.0
-                continue
-            for i in range(4):
-                for j in range(4):
-                    local[i, j] = origin[f, i, j]
-            if jtype[f] == _REVOLUTE:
-                th = q[s, qslot[f]]
-                ax, ay, az = axis[f, 0], axis[f, 1], axis[f, 2]
-                ct = np.cos(th)
-                st = np.sin(th)
-                vt = 1.0 - ct
-                r00 = ct + ax * ax * vt
-                r01 = ax * ay * vt - az * st
-                r02 = ax * az * vt + ay * st
-                r10 = ay * ax * vt + az * st
-                r11 = ct + ay * ay * vt
-                r12 = ay * az * vt - ax * st
-                r20 = az * ax * vt - ay * st
-                r21 = az * ay * vt + ax * st
-                r22 = ct + az * az * vt
-                for i in range(3):
-                    o0 = origin[f, i, 0]
-                    o1 = origin[f, i, 1]
-                    o2 = origin[f, i, 2]
-                    local[i, 0] = o0 * r00 + o1 * r10 + o2 * r20
-                    local[i, 1] = o0 * r01 + o1 * r11 + o2 * r21
-                    local[i, 2] = o0 * r02 + o1 * r12 + o2 * r22
-            elif jtype[f] == _PRISMATIC:
-                d = q[s, qslot[f]]
-                for i in range(3):
-                    local[i, 3] += d * (
-                        origin[f, i, 0] * axis[f, 0]
-                        + origin[f, i, 1] * axis[f, 1]
-                        + origin[f, i, 2] * axis[f, 2]
-                    )
-            p = parent[f]
-            for i in range(3):
-                for j in range(4):
-                    v = 0.0
-                    for k in range(4):
-                        v += frames[s, p, i, k] * local[k, j]
-                    frames[s, f, i, j] = v
-            frames[s, f, 3, 0] = 0.0
-            frames[s, f, 3, 1] = 0.0
-            frames[s, f, 3, 2] = 0.0
-            frames[s, f, 3, 3] = 1.0
         for b in range(B):
             f = box_link[b]
             for i in range(3):
@@ -160,30 +110,12 @@ class ArmModel:
 
     def __init__(self, robot, planning_joints: np.ndarray | None = None) -> None:
         self.robot = robot
-        desc = robot.description
-        names = tuple(robot.link_names)
-        index = {n: i for i, n in enumerate(names)}
-        slot = {n: i for i, n in enumerate(robot.joint_names)}
-        F = len(names)
-        self.parent = np.full(F, -1, dtype=np.int64)
-        self.origin = np.tile(np.eye(4), (F, 1, 1))
-        self.qslot = np.zeros(F, dtype=np.int64)
-        self.jtype = np.full(F, _FIXED, dtype=np.int64)
-        self.axis = np.zeros((F, 3))
-        joint_frame = {}
-        for f, name in enumerate(names):
-            if name == desc.root:
-                continue
-            j = desc.parent_joint[name]
-            self.parent[f] = index[j.parent]
-            if self.parent[f] >= f:
-                raise ValueError("robot.link_names must list parents before children")
-            self.origin[f] = j.origin
-            if j.type != "fixed":
-                self.jtype[f] = _PRISMATIC if j.type == "prismatic" else _REVOLUTE
-                self.qslot[f] = slot[j.name]
-                self.axis[f] = j.axis / np.linalg.norm(j.axis)
-                joint_frame[slot[j.name]] = f
+        self.chain = chain = robot.compiled_chain
+        self.parent, self.origin, self.qslot = chain.parent, chain.origin, chain.qslot
+        self.jtype, self.axis = chain.jtype, chain.axis
+        joint_frame = {
+            int(chain.qslot[f]): f for f in range(chain.n_links) if chain.jtype[f] != FIXED
+        }
         self.n_dof = len(robot.joint_names)
         if planning_joints is None:
             planning_joints = np.asarray(robot.arm_joint_indices)
@@ -191,7 +123,7 @@ class ArmModel:
         M = len(self.planning_joints)
         self.joint_frame = np.array([joint_frame[int(q)] for q in self.planning_joints])
         self.joint_axis = self.axis[self.joint_frame].copy()
-        self.joint_prismatic = self.jtype[self.joint_frame] == _PRISMATIC
+        self.joint_prismatic = self.jtype[self.joint_frame] == PRISMATIC
         self.lower = np.asarray(robot.lower, dtype=np.float64)[self.planning_joints]
         self.upper = np.asarray(robot.upper, dtype=np.float64)[self.planning_joints]
         self.velocity_limits = np.asarray(robot.velocity_limits, dtype=np.float64)[
@@ -242,10 +174,8 @@ class ArmModel:
         frames = np.empty((S, F, 4, 4))
         centers = np.empty((S, B, 3))
         rots = np.empty((S, B, 3, 3))
-        _fk_kernel(
-            q, self.parent, self.origin, self.qslot, self.jtype, self.axis,
-            self.box_link, self.box_pose, centers, rots, frames,
-        )  # fmt: skip
+        chain_frames(q, self.parent, self.origin, self.qslot, self.jtype, self.axis, frames)
+        _box_kernel(frames, self.box_link, self.box_pose, centers, rots)
         return BoxPoses(centers, rots, frames)
 
     def joint_grad(self, wrench: np.ndarray, poses: BoxPoses) -> np.ndarray:

@@ -155,7 +155,9 @@ class RobotRenderer:
         """(P, 4, 4) mesh part -> camera optical frame at configuration ``q``."""
         self._ensure()
         q = np.asarray(q, dtype=np.float64)
-        poses = self._robot.fk(q)[0]
+        # One configuration: the compiled FK (~2 us) instead of batched numpy's ~70 us of
+        # call overhead, which was the largest cost of a 224 crop after the two rasterizations.
+        poses = self._robot.compiled_chain.frames(q)[0]
         if camera_from_base is None:
             camera_from_base = self.camera_from_base(q, poses)
         return np.asarray(camera_from_base, np.float64) @ poses[self._slots]

@@ -48,6 +48,10 @@ class CubeRobot:
     def fk(self, q):
         return np.eye(4)[None, None]
 
+    @property
+    def compiled_chain(self):  # the renderer's per-configuration FK
+        return SimpleNamespace(frames=self.fk)
+
     def camera_pose(self, q, stream="link"):
         return np.eye(4)[None]
 

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .compiled_fk import CompiledChain
 from .description import FetchDescription, Joint, RobotDescription
 from .spec import RobotSpec, load_spec
 from .transforms import look_at_optical, make_transform, skew
@@ -411,6 +412,12 @@ class RobotModel:
         if q2.ndim != 2 or q2.shape[1] != self.n_dof:
             raise ValueError(f"q must be ({self.n_dof},) or (B, {self.n_dof}), got {q.shape}")
         return q2, single
+
+    @cached_property
+    def compiled_chain(self) -> CompiledChain:
+        """The same kinematics as flat arrays for numba (:mod:`hmpo.robot.compiled_fk`): the
+        per-configuration FK of the renderer and the planner."""
+        return CompiledChain.of(self)
 
     def fk(self, q: np.ndarray, upto: str | None = None) -> np.ndarray:
         """Link poses in ``base_link``: q (B, 10) or (10,) -> (B, n_links, 4, 4) float64.
