@@ -10,6 +10,7 @@ import numpy as np
 from hmpo.camera import PinholeCamera
 from hmpo.robot.transforms import invert_transform
 
+from . import area_resample as _area_resample
 from . import compositing as _compositing
 from . import skeleton_occlusion as _occlusion
 from .compositing import DEFAULT_BACKGROUND_DEPTH, FrameRender
@@ -112,6 +113,7 @@ class RobotRenderer:
         self._rasterizer.warmup()
         _compositing.warmup()
         _occlusion.warmup()
+        _area_resample.warmup()
         self._pid = os.getpid()
         return self._rasterizer
 

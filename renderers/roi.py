@@ -9,6 +9,8 @@ import numpy as np
 
 from hmpo.camera import PinholeCamera
 
+from .area_resample import area_downsample
+
 
 @dataclass(frozen=True)
 class Roi:
@@ -72,7 +74,8 @@ class Roi:
             # is shifted by half a pixel).
             interpolation = cv2.INTER_NEAREST_EXACT
         elif size[0] < self.width:
-            interpolation = cv2.INTER_AREA
+            # OpenCV's INTER_AREA, byte for byte, in about half its time.
+            return area_downsample(window, size)
         else:
             interpolation = cv2.INTER_LINEAR
         # OpenCV reads the strided window in place: no contiguous copy first.
