@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 from bench.run import load_average  # noqa: E402
 from hmpo.atomic import atomic_write_text  # noqa: E402
 
-SAMPLES = 128
+SAMPLES = 256
 BATCH = 8
 WORKERS = (0, 1, 2)
 REPEATS = 5
