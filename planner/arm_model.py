@@ -110,7 +110,7 @@ class ArmModel:
 
     def __init__(self, robot, planning_joints: np.ndarray | None = None) -> None:
         self.robot = robot
-        self.chain = chain = robot.compiled_chain
+        chain = robot.compiled_chain
         self.parent, self.origin, self.qslot = chain.parent, chain.origin, chain.qslot
         self.jtype, self.axis = chain.jtype, chain.axis
         joint_frame = {
