@@ -9,7 +9,7 @@ rows, so most are computed twice). :func:`area_downsample` does the same arithme
 weights from the same table, each output pixel summed over its taps in the same order, rows
 combined in the same order, rounded half to even and saturated -- but computes each source
 row's horizontal pass once: the same bytes (``tests/test_render_area_resample.py`` compares
-it with OpenCV on random sizes) in about 55% of the time.
+it with OpenCV on random sizes) in 40-80% of the time (258 -> 224: 0.43 against 1.02 ms).
 
 Only the cases OpenCV sends down that path are handled here: uint8, both axes reduced (or
 kept), at least one by a non-integer factor. Everything else goes to ``cv2.resize``.

@@ -74,7 +74,7 @@ class Roi:
             # is shifted by half a pixel).
             interpolation = cv2.INTER_NEAREST_EXACT
         elif size[0] < self.width:
-            # OpenCV's INTER_AREA, byte for byte, in about half its time.
+            # OpenCV's INTER_AREA, byte for byte, in 40-80% of its time.
             return area_downsample(window, size)
         else:
             interpolation = cv2.INTER_LINEAR
