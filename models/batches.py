@@ -35,7 +35,7 @@ class CachedBatches:
     ) -> None:
         self.store, self.idx, self.channels = store, np.asarray(idx), tuple(channels)
         self.batch_size, self.sampler = int(batch_size), sampler
-        # (len(store),) :func:`hmpo.models.features.twin_samples`: each batch then says
+        # (len(store),) :func:`hmpo.models.data.twin_samples`: each batch then says
         # where its samples' robot-free twins are (``twin_position``, -1: none).
         self.twins = twins
 

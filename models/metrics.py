@@ -79,11 +79,7 @@ def mean_error_cm(err_m: np.ndarray) -> list[float | None]:
     """Per horizon, the mean (cm) of the finite entries of (N, K) d_err in metres; None where
     there are none."""
     err = np.asarray(err_m, dtype=np.float64) * CM
-    out = []
-    for k in range(err.shape[1]):
-        col = err[:, k][np.isfinite(err[:, k])]
-        out.append(float(col.mean()) if len(col) else None)
-    return out
+    return [_mean_std(err[:, k])[0] for k in range(err.shape[1])]
 
 
 def robot_free_twins(frames: np.ndarray, augmented: np.ndarray, occluded: np.ndarray) -> np.ndarray:
@@ -143,9 +139,7 @@ def summarize(
         mean, std = _mean_std(err[keep, k3])
         out[f"err_cm_3s_mean{suffix}"] = mean
         out[f"err_cm_3s_std{suffix}"] = std
-        out[f"err_cm_by_horizon{suffix}"] = [
-            _mean_std(err[keep, k])[0] for k in range(len(horizons))
-        ]
+        out[f"err_cm_by_horizon{suffix}"] = mean_error_cm(np.asarray(err_m)[keep])
     fold_means = [_mean_std(err[fold == f, k3])[0] for f in sorted(set(fold.tolist()))]
     out["err_cm_3s_by_fold"] = fold_means
     fold_means = [m for m in fold_means if m is not None]

@@ -1,7 +1,7 @@
 """Which input carries an occluded frame's cost: the twin swap.
 
 Every augmented sample has a robot-free twin, the original sample of the same frame (same
-future, nothing hidden; :func:`hmpo.models.features.twin_samples`). A trained network
+future, nothing hidden; :func:`hmpo.models.data.twin_samples`). A trained network
 predicts its occluded validation samples again with one input taken from the twin:
 
 * ``images``: every image channel's features and the crop windows (the images as the camera

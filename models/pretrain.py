@@ -19,10 +19,11 @@ only, so they can learn the mask and, from where the arm lies in the person's cr
 occlusion, but not the joints. With ``--see-through`` the colour and depth encoders learn
 the frame without the robot instead: an augmented frame's thumbnail target is its original
 row's (same frame, no robot), and the robot tasks (occlusion, robot mask) are left to the
-occlusion channels, so that the robot moves these features as little as it can. The heads are discarded; the weights file keeps the
-encoders, the configuration they fit (width, features, crop) and the content digests of
-the pretraining sequences, which :func:`check_disjoint` compares with every evaluated
-source: a source sharing a sequence with the pretraining split is refused.
+occlusion channels, so that the robot moves these features as little as it can. The heads
+are discarded; the weights file keeps the encoders, the configuration they fit (width,
+features, crop) and the content digests of the pretraining sequences, which
+:func:`check_disjoint` compares with every evaluated source: a source sharing a sequence
+with the pretraining split is refused.
 """
 
 from __future__ import annotations
