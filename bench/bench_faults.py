@@ -84,7 +84,11 @@ from hmpo.manifests.layout import (  # noqa: E402
 from hmpo.pipeline.augment_command import main as augment_main  # noqa: E402
 from hmpo.pipeline.fingerprint import product_digests  # noqa: E402
 from hmpo.pipeline.folds import assign_folds  # noqa: E402
-from hmpo.pipeline.orphans import pool_workers, wait_for_session_end  # noqa: E402
+from hmpo.pipeline.orphans import (  # noqa: E402
+    as_a_shell_starts_it,
+    pool_workers,
+    wait_for_session_end,
+)
 from hmpo.testing.datasets import build_mocap, build_utkinect, build_watchnpatch  # noqa: E402
 
 STAGES = ("index", "robot", "occlusion", "folds")
@@ -739,7 +743,8 @@ def _signal_parent(case: Case, signum: int) -> None:
     # Files, not pipes, for its output: a pipe's reader would wait for any orphan holding it.
     with open(logs / "stdout", "w") as stdout, open(logs / "stderr", "w") as stderr:
         job = subprocess.Popen(command, env=_env(), cwd=REPO, start_new_session=True,
-                               stdout=stdout, stderr=stderr)  # fmt: skip
+                               preexec_fn=as_a_shell_starts_it, stdout=stdout,
+                               stderr=stderr)  # fmt: skip
     try:
         busy = _busy(job, case.out, names, since)
         case.check("signalled while the workers were busy", busy)

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hmpo.closedloop.contact import closest_approach
 from hmpo.closedloop.tasks import BODY_RADIUS, Task, straight_motion
 from hmpo.labels import is_occluded
 from hmpo.planner.arm_model import ArmModel
@@ -221,6 +222,7 @@ def episode_metrics(
         "cycles": len(loop.cycle_times),
         "action_hits": hits,
         "action_counted": counted,
+        "closest_approach": closest_approach(task, loop, model, states_at, t, sep),
     }
     curves = EpisodeCurves(
         t, sep, grip, frame_times, hidden, frames, q_frames, confidence, conf_mask,

@@ -6,7 +6,10 @@ camera's frames).
 Besides the per-configuration table, ``table.md`` shows the spread of the confidences the
 planner received (``confidence_spread`` of each configuration) and the paired effects of
 the ablations against HMPO (``ablation_effects``: per-task differences, mean and bootstrap
-interval, :data:`ABLATION_RULE`), which ``claims.md`` turns into one verdict per metric.
+interval, :data:`ABLATION_RULE`), which ``claims.md`` turns into one verdict per metric,
+and where the episodes came closest to the person (``closest_approach``,
+:mod:`hmpo.closedloop.contact`): at a bone the arm hid or one it saw, and how wrong the plan
+in force was there.
 """
 
 from __future__ import annotations
@@ -118,6 +121,33 @@ def spread_table(results: dict) -> str:
             for d in (sp.get(k) or {} for k in ("all", "hidden", "seen"))
         ]
         rows.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(rows) if len(rows) > 2 else ""
+
+
+def approach_table(results: dict) -> str:
+    """Where each configuration's episodes came closest to the person (``closest_approach``
+    of results.json): for its collisions, its near misses and all episodes, how many were at
+    a bone the arm hid from the camera, and what the plan in force then had predicted: the
+    median confidence it gave that bone, its error there and its age; empty without them."""
+    rows = [
+        "| configuration | closest approaches | at a bone the arm hid | confidence (median) | "
+        "prediction error there, cm (median) | prediction age, s (median) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, s in results["configs"].items():
+        summary = s.get("closest_approach")
+        if not summary:
+            continue
+        near = f"near misses (< {format_number(summary.get('near_miss_m'), 2)} m)"
+        for key, label in (("collisions", "collisions"), ("near_misses", near), ("all", "all")):
+            g = summary.get(key) or {}
+            err = g.get("prediction_error_m_median")
+            rows.append(
+                f"| `{name}` | {label}: {g.get('n', 0)} | {g.get('hidden', 0)} | "
+                f"{format_number(g.get('confidence_median'))} | "
+                f"{format_number(None if err is None else 100 * err, 1)} | "
+                f"{format_number(g.get('prediction_age_s_median'), 2)} |"
+            )
     return "\n".join(rows) if len(rows) > 2 else ""
 
 
@@ -371,7 +401,9 @@ def write_report(out: Path, results: dict, tasks, curves, dataset, loop_configs,
     )
     note = tuned_note(results)
     extra = "".join(
-        f"\n{part}\n" for part in (spread_table(results), ablation_table(results)) if part
+        f"\n{part}\n"
+        for part in (spread_table(results), ablation_table(results), approach_table(results))
+        if part
     )
     rules = VERDICT_RULE + (f"\n\n{ABLATION_RULE}" if results["ablation_effects"] else "")
     paths = {

@@ -26,6 +26,7 @@ import torch
 from tqdm import tqdm
 
 from hmpo.closedloop.configs import NETWORK_PREDICTORS, LoopConfig, get_configs
+from hmpo.closedloop.contact import approach_summary
 from hmpo.closedloop.metrics import ActionTargets, EpisodeCurves, confidence_spread, episode_metrics
 from hmpo.closedloop.parallel import forked_imap
 from hmpo.closedloop.perception import (
@@ -433,6 +434,7 @@ def summarize(
         "action_accuracy": _pooled_accuracy(episodes),
         "confidence_hidden": mean("confidence_hidden"),
         "confidence_seen": mean("confidence_seen"),
+        "closest_approach": approach_summary(episodes),
     }
     if curves is not None:
         # First-horizon confidences of every joint at every replan of every episode, pooled.

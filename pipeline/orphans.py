@@ -1,4 +1,5 @@
-"""Count the processes a job leaves behind, for fault tests and benchmarks (Linux ``/proc``).
+"""Count the processes a job leaves behind, for fault tests and benchmarks (Linux ``/proc``),
+and start a job that they signal the way a shell starts one (:func:`as_a_shell_starts_it`).
 
 A job started in a session of its own (``subprocess.Popen(..., start_new_session=True)``)
 has session id = its pid, and every process it starts (pool workers, the multiprocessing
@@ -18,6 +19,7 @@ Zombies are not counted: they hold no memory and vanish when init reaps them.
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -83,3 +85,15 @@ def pool_workers(pid: int) -> list[int]:
         except OSError:
             pass
     return found
+
+
+def as_a_shell_starts_it() -> None:
+    """``preexec_fn`` of a job that a fault test or benchmark signals: SIGINT and SIGTERM at
+    their defaults and unblocked, as a shell starts a foreground job. Without it the job
+    inherits its launcher's state (earlier tests of a suite, ``nohup`` or ``make bench &``
+    from a script leave SIGINT ignored), and a job started with SIGINT ignored rightly
+    keeps ignoring it (:func:`hmpo.command.stop_on_signals`, the nohup convention): a
+    Ctrl-C case would then measure its launcher, not the job."""
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})

@@ -40,11 +40,21 @@ class LoopResult:
     cycle_times: np.ndarray  # (C,) when each perception/plan happened
     predictions: list[HumanPrediction]  # (C,) the perceiver's answer at each cycle
     perceive_ms: np.ndarray  # (C,) wall time of each perception
+    # (C,) when each cycle's plan took over the arm: the first at its cycle time, a replan at
+    # its cycle time + the commit time; NaN for a cycle whose plan was not taken (none made,
+    # or one outside the joint limits, which the replanner discards).
+    takeover_times: np.ndarray
 
     @property
     def replan_ms(self) -> np.ndarray:
         """Wall time of each replan (the first, cold plan left out)."""
         return np.array([p.time_ms for p in self.plans[1:]], dtype=np.float64)
+
+    def plan_in_force(self, t: float) -> int:
+        """Index of the cycle whose plan the arm executes at time ``t`` (the last to take
+        over by then; the first cycle's before any did)."""
+        taken = np.flatnonzero(self.takeover_times <= t + 1e-9)
+        return int(taken[-1]) if len(taken) else 0
 
 
 def _still(q: np.ndarray, t: float) -> Trajectory:
@@ -82,6 +92,11 @@ def run_loop(
         if rp.replan(t, look(t, rp.trajectory.until(t) if t > 0 else rp.trajectory)) is None:
             break
         t += config.replan_period
+    takeover = np.full(len(times), np.nan)
+    takeover[0] = times[0]
+    for c, plan in enumerate(rp.history[1:], start=1):  # plan c answered cycle c
+        if plan.limits_ok:
+            takeover[c] = times[c] + config.commit
     return LoopResult(
-        rp.trajectory, rp.history, np.array(times), predictions, np.array(perceive_ms)
+        rp.trajectory, rp.history, np.array(times), predictions, np.array(perceive_ms), takeover
     )

@@ -323,10 +323,35 @@ def test_oracle_loop_measures_zero_prediction_error(world):
     task = world["tasks"][1]
     perceive, camera = _perception(world, "oracle", task)
     loop = run_loop(task.scene, world["model"], BY_NAME["aware_oracle"].planner, perceive)
-    m, _ = episode_metrics(task, loop, world["model"], camera.joint_states, 0.3)
+    m, curves = episode_metrics(task, loop, world["model"], camera.joint_states, 0.3)
     assert m["pred_err_cm"] < 0.5
     assert len(m["replan_ms"]) == m["cycles"] - 1
     assert np.isfinite(m["min_separation_m"]) and 0.0 <= m["occluded_share"] <= 1.0
+    # Each cycle's plan took over at its cycle time plus the commit time (the first at once).
+    commit = BY_NAME["aware_oracle"].planner.commit
+    taken = np.isfinite(loop.takeover_times)
+    assert loop.takeover_times[0] == 0.0 and taken.sum() > 1
+    np.testing.assert_allclose(loop.takeover_times[1:][taken[1:]],
+                               loop.cycle_times[1:][taken[1:]] + commit)  # fmt: skip
+    # The closest approach: at the separation curve's minimum, on one of the person's bones;
+    # the plan in force then is the last replan that took over before it, and its true
+    # future, fully confident, is off there only by the straight line between its 0.5 s
+    # knots (the planner interpolates the prediction so).
+    a = m["closest_approach"]
+    t = a["time_s"]
+    assert a["separation_m"] == pytest.approx(curves.separation.min())
+    assert t == pytest.approx(curves.times[np.argmin(curves.separation)])
+    assert tuple(a["bone"]) in set(map(tuple, task.scene.human.bones))
+    assert a["confidence"] == pytest.approx(1.0)
+    took_over = [i for i in range(1, len(loop.cycle_times)) if loop.cycle_times[i] + commit <= t]
+    cycle_time = loop.cycle_times[took_over[-1] if took_over else 0]
+    assert a["prediction_age_s"] == pytest.approx(t - cycle_time)
+    human, bone = task.scene.human, list(a["bone"])
+    k, w = divmod(t - cycle_time, 0.5)
+    knots = human.at(cycle_time + 0.5 * np.array([k, k + 1]))
+    between = (1 - w / 0.5) * knots[0] + (w / 0.5) * knots[1]
+    expected = np.linalg.norm(between[bone] - human.at(np.array([t]))[0][bone], axis=-1).mean()
+    assert a["prediction_error_m"] == pytest.approx(expected, abs=1e-9)
 
 
 def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
@@ -393,6 +418,15 @@ def test_plan_eval_smoke_run_writes_the_table_json_and_figures(world):
     assert set(results["ablation_effects"]["pairs"]) == {"hmpo_fixed_radius"}
     assert "`hmpo_fixed_radius`" in (out / "claims.md").read_text()
     assert "hidden by the arm" in (out / "table.md").read_text()
+    # Where each configuration came closest to the person, one record per episode.
+    for name, s in results["configs"].items():
+        approach = s["closest_approach"]
+        assert approach["all"]["n"] == 2
+        assert approach["collisions"]["n"] == sum(e["collision"] for e in results["episodes"][name])
+        assert approach["all"]["hidden"] == sum(
+            e["closest_approach"]["hidden"] for e in results["episodes"][name]
+        )
+    assert "closest approaches" in (out / "table.md").read_text()
 
 
 def test_make_plan_eval_passes_its_variables():

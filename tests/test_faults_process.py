@@ -21,7 +21,12 @@ from hmpo import cli
 from hmpo.command import Interrupted, stop_on_signals
 from hmpo.manifests.layout import PREVIOUS_INFO_FILE, manifest_path, sidecar_path
 from hmpo.pipeline.fingerprint import product_digests
-from hmpo.pipeline.orphans import pool_workers, session_processes, wait_for_session_end
+from hmpo.pipeline.orphans import (
+    as_a_shell_starts_it,
+    pool_workers,
+    session_processes,
+    wait_for_session_end,
+)
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.sidecar import complete
 from hmpo.pipeline.spec import JobSpec
@@ -56,21 +61,11 @@ def command(root: Path, out: Path, *extra: str) -> list[str]:
             *extra]  # fmt: skip
 
 
-def _as_a_shell_starts_it() -> None:
-    # A foreground job starts with SIGINT and SIGTERM at their defaults and unblocked.
-    # Without this the job inherits the test process's state, which earlier tests of the
-    # whole suite can leave with SIGINT ignored (seen on clean-clone CI runs only), and a
-    # job started with SIGINT ignored rightly keeps ignoring it (the nohup convention).
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
-
-
 def start(root: Path, out: Path, logs: Path, *extra: str) -> subprocess.Popen:
     # Files, not pipes: a pipe would also wait for any orphan holding it open.
     return subprocess.Popen(
         command(root, out, *extra), env={**os.environ, "PYTHONPATH": str(REPO)},
-        start_new_session=True, preexec_fn=_as_a_shell_starts_it,
+        start_new_session=True, preexec_fn=as_a_shell_starts_it,
         stdout=open(logs / "stdout", "w"), stderr=open(logs / "stderr", "w"),
     )  # fmt: skip
 
