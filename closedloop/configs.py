@@ -3,7 +3,9 @@
 The paper's comparison is the first two: its baseline planner (no occlusion cost, fixed
 capsule radius) fed by the baseline predictor (the colour + depth network), against the
 occlusion-aware planner fed by HMPO. The others isolate one change each: the predictor
-under the aware planner, each planner term switched off under HMPO, the paper's tracking +
+under the aware planner, each planner term switched off under HMPO, one part added to it
+that the paper does not have (the confidence radius also for the joints the plan itself
+hides, ``PlannerConfig.plan_hidden_radius``), the paper's tracking +
 EKF comparator and its tuned member (noise, rate decay and blend toward the last pose chosen
 on the training folds of each task's fold, :mod:`hmpo.models.baselines.tuning`), and the true
 future as an upper bound.
@@ -28,7 +30,9 @@ class LoopConfig:
     label: str
     planner: PlannerConfig
     predictor: str
-    group: str  # "paper", "ablation" or "reference"
+    group: str  # "paper", "ablation", "extension" (a part added to HMPO) or "reference"
+    # Run when no configurations are named (make demo, make plan-eval); else only by name.
+    by_default: bool = True
 
 
 AWARE = PlannerConfig()
@@ -67,6 +71,14 @@ CONFIGS: tuple[LoopConfig, ...] = (
     ),  # fmt: skip
     LoopConfig("baseline_planner_hmpo", "Baseline planner + HMPO", BASELINE, "hmpo", "ablation"),
     LoopConfig(
+        "hmpo_plan_hidden_radius",
+        "HMPO, joints the plan hides count as unseen in the radius",
+        AWARE.with_(plan_hidden_radius=True),
+        "hmpo",
+        "extension",
+        by_default=False,
+    ),  # fmt: skip
+    LoopConfig(
         "baseline_planner_ekf", "Baseline planner + tracking/EKF", BASELINE, "ekf", "reference"
     ),
     LoopConfig(
@@ -83,9 +95,10 @@ BY_NAME = {c.name: c for c in CONFIGS}
 
 
 def get_configs(names: list[str] | None = None) -> list[LoopConfig]:
-    """The configurations called ``names`` (all when None), in the table's order."""
+    """The configurations called ``names`` (when None, those run by default), in the
+    table's order."""
     if not names:
-        return list(CONFIGS)
+        return [c for c in CONFIGS if c.by_default]
     unknown = [n for n in names if n not in BY_NAME]
     if unknown:
         raise ValueError(f"unknown loop configurations {unknown}; known: {list(BY_NAME)}")

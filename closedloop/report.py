@@ -59,7 +59,8 @@ def finite_or_none(value):
 
 # The paired ablation effects: each configuration of the "ablation" group against this one,
 # per task, on these per-episode metrics with the sign of the full system's expected effect
-# (switching a part off lowers the separation, hides more of the person, collides more).
+# (switching a part off lowers the separation, hides more of the person, collides more); an
+# "extension" (a part added to HMPO) is paired the same way and expected the other way.
 ABLATION_REFERENCE = "hmpo"
 ABLATION_METRICS = {
     "min_separation_m": ("min separation", "m", -1),
@@ -73,7 +74,7 @@ ABLATION_RULE = (
     f"{CI_LEVEL:.0%} percentile bootstrap interval over tasks ({BOOTSTRAP_RESAMPLES} "
     f"resamples, seeded by the run's seed). The expected direction is the paper's: with the "
     f"part switched off the minimum separation is smaller, the occluded share and the "
-    f"collisions larger. An effect counts as measured only when its interval excludes 0 "
+    f"collisions larger (with a part added, an extension, the reverse). An effect counts as measured only when its interval excludes 0 "
     f"(otherwise: no effect); its verdict is then the rule's, which needs the direction only "
     f"(the paper gives no size)."
 )
@@ -163,10 +164,12 @@ def ablation_effects(results: dict) -> dict:
     seed = int(results.get("seed", 0))
     pairs = {}
     for name, s in configs.items():
-        if s.get("group") != "ablation" or not episodes.get(name):
+        group = s.get("group")
+        if group not in ("ablation", "extension") or not episodes.get(name):
             continue
-        pair: dict = {"label": s.get("label"), "against": ABLATION_REFERENCE}
-        for key, (_, _, sign) in ABLATION_METRICS.items():
+        pair: dict = {"label": s.get("label"), "against": ABLATION_REFERENCE, "group": group}
+        for key, (_, _, ablation_sign) in ABLATION_METRICS.items():
+            sign = -ablation_sign if group == "extension" else ablation_sign
             diff, tasks = paired_differences(episodes[name], ref, key)
             # A fresh generator per pair and metric: every pair resamples the same tasks.
             mean, lo, hi = bootstrap_mean_ci(diff, bootstrap_rng(seed), CI_LEVEL)
@@ -382,9 +385,10 @@ def ablation_claims_text(results: dict) -> list[str]:
             parts.append(f"{what} {_effect_cell(e, _DIGITS[key])}{unit_}: **{e['verdict']}**")
         n = p[next(iter(ABLATION_METRICS))]["n_tasks"]
         label = f" ({p['label']})" if p.get("label") else ""
+        kind = "Extension" if p.get("group") == "extension" else "Ablation"
         lines.append(
-            f"- Ablation `{name}`{label} vs `{p['against']}`, paired over {n} tasks "
-            f"(ablation - {p['against']}, mean [{CI_LEVEL:.0%} bootstrap CI]): "
+            f"- {kind} `{name}`{label} vs `{p['against']}`, paired over {n} tasks "
+            f"({kind.lower()} - {p['against']}, mean [{CI_LEVEL:.0%} bootstrap CI]): "
             + "; ".join(parts) + "."
         )  # fmt: skip
     return lines

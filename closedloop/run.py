@@ -389,6 +389,8 @@ def planner_terms(p: PlannerConfig) -> str:
     else:
         occ = "no occlusion cost"
     radius = "confidence radius" if p.use_confidence_radius else f"fixed r {p.fixed_radius:g} m"
+    if p.use_confidence_radius and p.plan_hidden_radius:
+        radius += " (joints the plan hides as unseen)"
     return f"{occ}, {radius}"
 
 

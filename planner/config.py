@@ -33,6 +33,13 @@ class PlannerConfig:
     r1: float = 0.12
     # Fixed radius of the baseline planner (used when use_confidence_radius is False).
     fixed_radius: float = 0.12
+    # Not in the paper: a joint that the plan being optimised (its warm start) hides from the
+    # camera counts as unseen in the confidence radius (alpha_j = c_j v_j, v_j its smooth
+    # visibility behind the arm's boxes). The predictor's confidence forecasts visibility
+    # from past images with the arm where it was; it cannot know where the new plan puts the
+    # arm, and the closed loop's collisions are at hands the plan itself hid while their
+    # confidence stood at about 0.9 (hmpo.closedloop.contact, README).
+    plan_hidden_radius: bool = False
     # Occlusion term: on/off, soft visibility band around each camera->joint ray (m) and how
     # much more a joint the predictor is unsure about weighs in the visible share.
     use_occlusion: bool = True

@@ -45,8 +45,9 @@ def _hide(sd, margin, width):
 
 @njit(cache=True)
 def _occlusion_kernel(
-    centers, rots, half, occluder, cam, joints, weights, sample_w, margin, width, wrench, alpha
-):
+    centers, rots, half, occluder, cam, joints, weights, sample_w, margin, width, wrench, alpha,
+    visibility,
+):  # fmt: skip
     S, B = centers.shape[0], centers.shape[1]
     J = joints.shape[1]
     o = np.zeros((J, B))
@@ -86,6 +87,7 @@ def _occlusion_kernel(
                     xs[j, b, k] = x[k]
                     ns[j, b, k] = n[k]
                 v *= 1.0 - ob
+            visibility[s, j] = v
             num += weights[s, j] * v
         a = num / wsum
         alpha[s] = a
@@ -133,20 +135,24 @@ def occlusion_cost(
     margin: float,
     width: float,
     wrench: np.ndarray | None = None,
+    visibility: np.ndarray | None = None,
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """(1/T) int (1 - a(t))^2 dt with the smooth visible share a(t) (module docstring).
 
     ``joints`` (S, J, 3) and ``weights`` (S, J) at the samples; ``camera`` (3,) the optical
-    centre; ``occluder`` (B,) which boxes can hide. Returns (value, wrench, a (S,)).
+    centre; ``occluder`` (B,) which boxes can hide. Returns (value, wrench, a (S,)); a
+    ``visibility`` array (S, J), when given, receives each joint's smooth visibility v_j.
     """
     if wrench is None:
         wrench = np.zeros(centers.shape[:2] + (6,))
+    if visibility is None:
+        visibility = np.empty(joints.shape[:2])
     alpha = np.ones(len(centers))
     if joints.shape[1] == 0:
         return 0.0, wrench, alpha
     v = _occlusion_kernel(
         centers, rotations, half, occluder, np.ascontiguousarray(camera, dtype=np.float64),
-        joints, weights, sample_w, float(margin), float(width), wrench, alpha,
+        joints, weights, sample_w, float(margin), float(width), wrench, alpha, visibility,
     )  # fmt: skip
     return float(v), wrench, alpha
 

@@ -25,7 +25,7 @@ from .arm_model import ArmModel
 from .config import PlannerConfig
 from .costs import human_collision_cost, limit_cost, smoothness_cost, static_collision_cost
 from .geometry import Boxes, box_box
-from .human import HumanPrediction
+from .human import HumanPrediction, capsule_radius
 from .occlusion_cost import joint_weights, occlusion_cost
 from .solver import minimize_lbfgs
 from .trajectory import SplineBasis, Trajectory, spline_basis, straight_line
@@ -86,6 +86,9 @@ class Objective:
         self.occ_w = ow / ow.sum()
         self.occ_joints = np.zeros((len(idx), 0, 3))
         self.occ_weights = np.zeros((len(idx), 0))
+        # What widen_where_the_plan_hides reads (set with plan_hidden_radius only).
+        self.sample_joints: np.ndarray | None = None
+        self.joint_confidence: np.ndarray | None = None
         if prediction is not None:
             r0, r1 = cfg.capsule_radii
             seg, rad = prediction.capsules_at(self.times, r0, r1, cfg.use_confidence_radius)
@@ -100,8 +103,13 @@ class Objective:
             )
             self.segments = seg
             self.capsule_radius = rad
+            self.sweep = sweep
             self.base_radius = rad + cfg.safety_margin + sweep
             self.radius = self.base_radius.copy()
+            if cfg.plan_hidden_radius and cfg.use_confidence_radius:
+                self.bones = np.asarray(prediction.bones, dtype=np.intp)
+                self.sample_joints = prediction.joints_at(self.times)
+                self.joint_confidence = prediction.confidence_at(self.times)
             if cfg.use_occlusion and cfg.w_occlusion > 0:
                 occ_t = self.times[self.occ_idx]
                 self.occ_joints = np.ascontiguousarray(prediction.joints_at(occ_t))
@@ -111,6 +119,34 @@ class Objective:
                     cfg.occlusion_confidence_gain,
                 )
         self.evaluations = 0
+
+    def widen_where_the_plan_hides(self, trajectory: Trajectory) -> None:
+        """With ``plan_hidden_radius`` (and confidence radii): the capsule radii again, every
+        joint that ``trajectory`` (the warm start) hides from the camera counted as unseen,
+        alpha_j = c_j v_j with v_j the occlusion term's smooth visibility at its samples
+        (linear in between; c_j = 1 from a predictor without confidences)."""
+        if self.sample_joints is None:
+            return
+        cfg, planner = self.cfg, self.planner
+        model = planner.model
+        idx = self.occ_idx
+        poses = model.box_poses(trajectory.at(self.times[idx])[0], planner.reference)
+        joints = np.ascontiguousarray(self.sample_joints[idx])
+        seen = np.empty(joints.shape[:2])
+        occlusion_cost(
+            poses.centers, poses.rotations, model.box_half, planner.occluder, planner.camera,
+            joints, np.ones(joints.shape[:2]), self.occ_w, cfg.occlusion_margin,
+            cfg.occlusion_width, visibility=seen,
+        )  # fmt: skip
+        samples = np.arange(len(self.times))
+        seen = np.stack([np.interp(samples, idx, seen[:, j]) for j in range(seen.shape[1])], 1)
+        conf = self.joint_confidence
+        alpha = seen if conf is None else np.clip(conf, 0.0, 1.0) * seen
+        b = self.bones
+        r0, r1 = cfg.capsule_radii
+        self.capsule_radius = capsule_radius(0.5 * (alpha[:, b[:, 0]] + alpha[:, b[:, 1]]), r0, r1)
+        self.base_radius = self.capsule_radius + cfg.safety_margin + self.sweep
+        self.radius = self.base_radius.copy()
 
     def pad_for_robot_motion(self, trajectory: Trajectory) -> None:
         """Grow the capsules by how far any arm-box point can move in half a sample spacing
@@ -342,7 +378,9 @@ class Planner:
         hi = np.tile(obj.upper, n - 1)
         x0 = np.clip(np.asarray(x0, dtype=np.float64).ravel(), lo, hi)
         if pad:
-            obj.pad_for_robot_motion(obj.trajectory(x0))
+            start = obj.trajectory(x0)
+            obj.widen_where_the_plan_hides(start)
+            obj.pad_for_robot_motion(start)
         if cfg.solver == "scipy":
             res = minimize(
                 obj.evaluate, x0, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from hmpo.closedloop.configs import BY_NAME
+from hmpo.closedloop.configs import BY_NAME, get_configs
 from hmpo.closedloop.metrics import (
     bootstrap_mean_ci,
     bootstrap_rng,
@@ -297,3 +297,34 @@ def test_shared_perception_computes_one_answer_per_input():
     alone(0.0, still(1.0))
     alone(0.0, still(1.0))
     assert alone.inner.calls == 2
+
+
+def test_an_extension_is_paired_with_hmpo_and_expected_the_other_way():
+    results = _results()
+    n = len(results["episodes"]["hmpo"])
+    # The radius for joints the plan hides: 3 cm further from the person on every task.
+    results["episodes"]["hmpo_plan_hidden_radius"] = [
+        dict(e, min_separation_m=e["min_separation_m"] + 0.03 + 0.001 * (k % 3))
+        for k, e in enumerate(results["episodes"]["hmpo"])
+    ]
+    extension = BY_NAME["hmpo_plan_hidden_radius"]
+    assert extension.group == "extension" and extension.planner.plan_hidden_radius
+    assert extension not in get_configs() and get_configs([extension.name]) == [extension]
+    results["configs"]["hmpo_plan_hidden_radius"] = {
+        "group": extension.group,
+        "label": extension.label,
+    }
+    pair = ablation_effects(results)["pairs"]["hmpo_plan_hidden_radius"]
+    assert pair["group"] == "extension"
+    sep = pair["min_separation_m"]
+    assert sep["n_tasks"] == n and sep["ci"][0] > 0.0 and sep["expected_sign"] == 1
+    assert sep["expected_direction"] and sep["verdict"] == "reproduced"
+    # The same episodes as an ablation would be the wrong way round.
+    results["configs"]["hmpo_plan_hidden_radius"]["group"] = "ablation"
+    as_ablation = ablation_effects(results)["pairs"]["hmpo_plan_hidden_radius"]
+    assert as_ablation["min_separation_m"]["verdict"] == "not reproduced"
+    results["configs"]["hmpo_plan_hidden_radius"]["group"] = "extension"
+    results["ablation_effects"] = ablation_effects(results)
+    results["claims"] = {}
+    (line,) = [x for x in claims_text(results).splitlines() if "hmpo_plan_hidden_radius" in x]
+    assert line.startswith("- Extension `hmpo_plan_hidden_radius`") and "(extension - hmpo" in line

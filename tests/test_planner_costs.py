@@ -144,3 +144,72 @@ def test_objective_gradient_matches_finite_differences(robot_model, occlusion_sc
         dx[i] = e
         fd = (obj.evaluate(x + dx)[0] - obj.evaluate(x - dx)[0]) / (2 * e)
         assert fd == pytest.approx(grad[i], rel=1e-4, abs=1e-4 * np.abs(grad).max())
+
+
+@pytest.mark.parametrize(("y", "expected_visibility"), [(0.0, 0.0), (0.3, 1.0), (0.1, 0.5)])
+def test_occlusion_cost_reports_each_joints_visibility(y, expected_visibility):
+    # Joint 0 behind the box (or grazing it), joint 1 far to the side of it: always seen.
+    c, R, h = _one_box([1.0, y, 0.0])
+    joints = np.array([[[2.0, 0.0, 0.0], [2.0, 2.0, 0.0]]])
+    seen = np.full((1, 2), np.nan)
+    weights = np.array([[1.0, 3.0]])
+    _, _, alpha = occlusion_cost(
+        c, R, h, np.ones(1, bool), np.zeros(3), joints, weights, np.ones(1), 0.0, 0.06,
+        visibility=seen,
+    )  # fmt: skip
+    assert seen[0] == pytest.approx([expected_visibility, 1.0])
+    assert alpha[0] == pytest.approx((seen[0] * weights[0]).sum() / weights[0].sum())
+
+
+def _objective(robot_model, scene, config, prediction):
+    from hmpo.planner.optimizer import Objective, Planner
+    from hmpo.planner.trajectory import spline_basis
+
+    planner = Planner(robot_model, scene.obstacles, scene.reference, config)
+    planner.set_start(scene.q_start)
+    basis = spline_basis(8, scene.duration / 8, 3)
+    return Objective(planner, basis, 0.0, scene.q_start, np.zeros(7), scene.q_goal, prediction)
+
+
+def test_joints_the_plan_hides_get_the_unseen_radius(robot_model, occlusion_scene_fixture):
+    from hmpo.planner.occlusion_cost import hidden_joints
+    from hmpo.planner.trajectory import Trajectory
+
+    scene = occlusion_scene_fixture
+    pred = scene.human.oracle_prediction(0.0)  # confidence 1 everywhere: seen, says the predictor
+    # The arm held where it starts, in the camera's line of sight to the person.
+    held = Trajectory(np.array([0.0, scene.duration]), np.stack([scene.q_start] * 2),
+                      np.zeros((2, 7)))  # fmt: skip
+    off = _objective(robot_model, scene, PlannerConfig(), pred)
+    on = _objective(robot_model, scene, PlannerConfig(plan_hidden_radius=True), pred)
+    np.testing.assert_array_equal(on.radius, off.radius)  # nothing before a warm start
+    off.widen_where_the_plan_hides(held)
+    np.testing.assert_array_equal(off.radius, off.base_radius)  # the option off: unchanged
+    on.widen_where_the_plan_hides(held)
+    r0, r1 = PlannerConfig().capsule_radii
+    # Bones with both joints behind the arm (by the exact line-of-sight test, at the start)
+    # grow toward r0 (all the way deep behind it; at least halfway where a ray grazes a box,
+    # the smooth visibility's band), bones clear of it keep r1; every radius lies between.
+    planner = on.planner
+    poses = robot_model.box_poses(scene.q_start[None], scene.reference)
+    keep = planner.occluder
+    hidden = hidden_joints(
+        poses.centers[:, keep], poses.rotations[:, keep], robot_model.box_half[keep],
+        planner.camera, pred.joints_at(np.array([0.0])),
+    )[0]  # fmt: skip
+    bones = np.asarray(pred.bones)
+    behind = hidden[bones].all(axis=1)
+    assert behind.any() and (~hidden[bones]).all(axis=1).any()
+    start = on.capsule_radius[0]
+    assert start[behind].min() > 0.5 * (r0 + r1) and start[behind].max() == pytest.approx(
+        r0, abs=0.005
+    )
+    assert start[(~hidden[bones]).all(axis=1)].min() < r1 + 0.02
+    assert (on.capsule_radius >= r1 - 1e-12).all() and (on.capsule_radius <= r0 + 1e-12).all()
+    assert (on.base_radius >= off.base_radius - 1e-12).all()
+    # The fixed-radius planner has nothing to widen.
+    fixed = _objective(robot_model, scene, PlannerConfig(plan_hidden_radius=True,
+                                                         use_confidence_radius=False), pred)  # fmt: skip
+    before = fixed.radius.copy()
+    fixed.widen_where_the_plan_hides(held)
+    np.testing.assert_array_equal(fixed.radius, before)
