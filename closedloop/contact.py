@@ -54,9 +54,10 @@ def closest_approach(
     """The episode's closest approach, at the smallest sample of ``separation`` (S,) over
     ``times`` (S,): time, separation, the bone (joint indices) nearest the arm then, whether
     the arm hid either of its joints in the frame nearest that time (``hidden``), and from
-    the plan in force (:meth:`~hmpo.planner.loop.LoopResult.plan_in_force`): the age of its prediction, the confidence it
-    gave the bone (mean of its two joints; None from a predictor that gives none) and its
-    error there (mean distance of the two joints from the recording)."""
+    the plan in force (:meth:`~hmpo.planner.loop.LoopResult.plan_in_force`): the age of its
+    prediction, the confidence it gave the bone (mean of its two joints; None from a
+    predictor that gives none) and its error there (mean distance of the two joints from
+    the recording)."""
     scene = task.scene
     s = int(np.argmin(separation))
     t = float(times[s])

@@ -74,7 +74,8 @@ ABLATION_RULE = (
     f"{CI_LEVEL:.0%} percentile bootstrap interval over tasks ({BOOTSTRAP_RESAMPLES} "
     f"resamples, seeded by the run's seed). The expected direction is the paper's: with the "
     f"part switched off the minimum separation is smaller, the occluded share and the "
-    f"collisions larger (with a part added, an extension, the reverse). An effect counts as measured only when its interval excludes 0 "
+    f"collisions larger (with a part added, an extension, the reverse). An effect counts "
+    f"as measured only when its interval excludes 0 "
     f"(otherwise: no effect); its verdict is then the rule's, which needs the direction only "
     f"(the paper gives no size)."
 )

@@ -81,8 +81,10 @@ def test_the_plan_in_force_is_the_last_to_take_over():
 
 
 def _approach(hidden: bool, confidence: float | None, error: float, age: float) -> dict:
-    return {"time_s": 1.0, "separation_m": 0.0, "bone": [7, 21], "hidden": hidden,
-            "prediction_age_s": age, "confidence": confidence, "prediction_error_m": error}  # fmt: skip
+    return {
+        "time_s": 1.0, "separation_m": 0.0, "bone": [7, 21], "hidden": hidden,
+        "prediction_age_s": age, "confidence": confidence, "prediction_error_m": error,
+    }  # fmt: skip
 
 
 def _episode(collision: bool, separation: float, approach: dict) -> dict:

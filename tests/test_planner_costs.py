@@ -208,8 +208,8 @@ def test_joints_the_plan_hides_get_the_unseen_radius(robot_model, occlusion_scen
     assert (on.capsule_radius >= r1 - 1e-12).all() and (on.capsule_radius <= r0 + 1e-12).all()
     assert (on.base_radius >= off.base_radius - 1e-12).all()
     # The fixed-radius planner has nothing to widen.
-    fixed = _objective(robot_model, scene, PlannerConfig(plan_hidden_radius=True,
-                                                         use_confidence_radius=False), pred)  # fmt: skip
+    fixed_radius = PlannerConfig(plan_hidden_radius=True, use_confidence_radius=False)
+    fixed = _objective(robot_model, scene, fixed_radius, pred)
     before = fixed.radius.copy()
     fixed.widen_where_the_plan_hides(held)
     np.testing.assert_array_equal(fixed.radius, before)
