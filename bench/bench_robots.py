@@ -1,9 +1,10 @@
 """Benchmark: every built-in robot (fetch, pr2, panda) through the same model code paths.
 
-Per robot, one thread: ``fk_configs_per_s`` (batched FK at batch 1024, best of 7),
+Per robot, one thread: ``fk_configs_per_s`` (batched FK at batch 1024, best of 7 rounds that
+time every robot in turn),
 ``render_crop224_ms`` (:meth:`RobotRenderer.render_frame` into 224x224 windows of both 640x480
-UTKinect streams around the end effector, the spec's mesh detail, median of 5 repeats, mean
-over 8 configurations with the end effector in view), ``render_iou_min`` / ``_mean`` (mask IoU
+UTKinect streams around the end effector, the spec's mesh detail, median of 5 repeats that
+render every robot in turn, mean over 8 configurations with the end effector in view), ``render_iou_min`` / ``_mean`` (mask IoU
 of that renderer against TinyRenderer on the full meshes, same configurations, pixels of links
 without a visual left out as pybullet draws their collision shape), ``ik_ms_median`` (position
 IK to reachable targets) and the model's sizes. ``ratio_to_fetch_*`` divides each robot's
@@ -29,6 +30,7 @@ if __name__ == "__main__":
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import time  # noqa: E402
+from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -42,20 +44,45 @@ N_SCENES = 8
 DEMO_DIR = os.path.join("runs", "bench", "robots_demo")
 
 
-def _fk_rate(robot) -> float:
-    q = np.random.default_rng(0).uniform(robot.lower, robot.upper, size=(BATCH, robot.n_dof))
-    for _ in range(3):
-        robot.fk(q)
-    best = np.inf
+def _fk_rates(robots: dict) -> dict[str, float]:
+    """Batched FK configurations/s per robot, best of 7 rounds; each round times every robot
+    in turn, so that the ratios compare robots under the same moment's load (timed one robot
+    after the other, the shared host's drift alone moved the PR2's ratio from 0.49 to 0.35)."""
+    batches = {
+        name: np.random.default_rng(0).uniform(r.lower, r.upper, size=(BATCH, r.n_dof))
+        for name, r in robots.items()
+    }
+    for name, robot in robots.items():
+        for _ in range(3):
+            robot.fk(batches[name])
+    best = dict.fromkeys(robots, np.inf)
     for _ in range(7):
-        start = time.perf_counter()
-        for _ in range(10):
-            robot.fk(q)
-        best = min(best, (time.perf_counter() - start) / 10)
-    return BATCH / best
+        for name, robot in robots.items():
+            start = time.perf_counter()
+            for _ in range(10):
+                robot.fk(batches[name])
+            best[name] = min(best[name], (time.perf_counter() - start) / 10)
+    return {name: BATCH / seconds for name, seconds in best.items()}
 
 
-def _robot_figures(name: str) -> dict:
+def _render_ms(renders: dict[str, list]) -> dict[str, float]:
+    """Per robot, the mean over its configurations of the median of REPEATS timed renders;
+    each repeat renders every robot in turn (the same moment's load for all of them)."""
+    for calls in renders.values():
+        for call in calls:
+            call()
+    times = {name: [[] for _ in calls] for name, calls in renders.items()}
+    for _ in range(REPEATS):
+        for name, calls in renders.items():
+            for k, call in enumerate(calls):
+                start = time.perf_counter()
+                call()
+                times[name][k].append(time.perf_counter() - start)
+    return {name: float(np.mean([np.median(t) for t in per])) * 1e3 for name, per in times.items()}
+
+
+def _robot_figures(name: str) -> tuple[dict, list]:
+    """The robot's model figures and renders (one callable per configuration)."""
     from hmpo.camera import KINECT_V1_DEPTH_TO_COLOUR, UTKINECT_COLOUR, UTKINECT_DEPTH
     from hmpo.renderers import RobotRenderer, Roi, TinyRendererReference, sample_arm_in_view
     from hmpo.robot import load_robot, solve_arm_ik
@@ -72,21 +99,17 @@ def _robot_figures(name: str) -> dict:
     skeleton = np.column_stack(
         [rng.uniform(-0.6, 0.6, 25), rng.uniform(-0.5, 0.5, 25), rng.uniform(1.5, 3.5, 25)]
     )
-    crop_ms = []
+    renders = []  # one 224 crop render per configuration, timed by _render_ms
     for q in configs:
         p = (np.linalg.inv(robot.camera_pose(q)[0]) @ robot.fk(q)[0, slot, :, 3])[:3]
         (u, v), _ = cc.project(p)
         (du, dv), _ = dc.project(p - offset)
-        rois = Roi.centred(u, v, 224), Roi.centred(du, dv, 224)
-        times = []
-        for _ in range(REPEATS):
-            start = time.perf_counter()
-            renderer.render_frame(
-                q, frame, scene, cc, dc, offset, skeleton=skeleton,
-                colour_roi=rois[0], depth_roi=rois[1],
-            )  # fmt: skip
-            times.append(time.perf_counter() - start)
-        crop_ms.append(np.median(times) * 1e3)
+        renders.append(
+            partial(
+                renderer.render_frame, q, frame, scene, cc, dc, offset, skeleton=skeleton,
+                colour_roi=Roi.centred(u, v, 224), depth_roi=Roi.centred(du, dv, 224),
+            )
+        )  # fmt: skip
     reference = TinyRendererReference(robot)
     bare = [i for i, n in enumerate(robot.link_names) if not robot.description.links[n].visuals]
     ious = []
@@ -109,13 +132,11 @@ def _robot_figures(name: str) -> dict:
         "n_links": robot.n_links,
         "n_boxes": len(robot.box_link_names),
         "render_triangles": int(renderer.mesh.n_faces),
-        "fk_configs_per_s": _fk_rate(robot),
-        "render_crop224_ms": float(np.mean(crop_ms)),
         "render_iou_min": float(np.min(ious)),
         "render_iou_mean": float(np.mean(ious)),
         "ik_ms_median": float(np.median(ik_ms)),
         "description_hash": robot.description_hash,
-    }
+    }, renders
 
 
 def _planning_figures(name: str) -> dict:
@@ -179,8 +200,16 @@ def _augment_figures(name: str) -> dict:
 
 
 def run() -> dict:
+    from hmpo.robot import load_robot
+
     load_start = load_average()
-    per_robot = {name: _robot_figures(name) for name in ROBOTS}
+    built = {name: _robot_figures(name) for name in ROBOTS}
+    per_robot = {name: figures for name, (figures, _) in built.items()}
+    for name, ms in _render_ms({name: renders for name, (_, renders) in built.items()}).items():
+        per_robot[name]["render_crop224_ms"] = ms
+    del built  # the renderers are not needed below
+    for name, rate in _fk_rates({name: load_robot(name) for name in ROBOTS}).items():
+        per_robot[name]["fk_configs_per_s"] = rate
     for name in ROBOTS:
         per_robot[name].update(_planning_figures(name))
         per_robot[name].update(_augment_figures(name))
