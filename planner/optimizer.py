@@ -86,8 +86,9 @@ class Objective:
         self.occ_w = ow / ow.sum()
         self.occ_joints = np.zeros((len(idx), 0, 3))
         self.occ_weights = np.zeros((len(idx), 0))
-        # What widen_where_the_plan_hides reads (set with plan_hidden_radius only).
-        self.sample_joints: np.ndarray | None = None
+        # What widen_where_the_plan_hides reads (set with plan_hidden_radius only): the
+        # predicted joints at the occlusion samples, the confidences at every cost sample.
+        self.visibility_joints: np.ndarray | None = None
         self.joint_confidence: np.ndarray | None = None
         if prediction is not None:
             r0, r1 = cfg.capsule_radii
@@ -108,7 +109,9 @@ class Objective:
             self.radius = self.base_radius.copy()
             if cfg.plan_hidden_radius and cfg.use_confidence_radius:
                 self.bones = np.asarray(prediction.bones, dtype=np.intp)
-                self.sample_joints = prediction.joints_at(self.times)
+                self.visibility_joints = np.ascontiguousarray(
+                    prediction.joints_at(self.times[self.occ_idx])
+                )
                 self.joint_confidence = prediction.confidence_at(self.times)
             if cfg.use_occlusion and cfg.w_occlusion > 0:
                 occ_t = self.times[self.occ_idx]
@@ -125,13 +128,13 @@ class Objective:
         joint that ``trajectory`` (the warm start) hides from the camera counted as unseen,
         alpha_j = c_j v_j with v_j the occlusion term's smooth visibility at its samples
         (linear in between; c_j = 1 from a predictor without confidences)."""
-        if self.sample_joints is None:
+        if self.visibility_joints is None:
             return
         cfg, planner = self.cfg, self.planner
         model = planner.model
         idx = self.occ_idx
         poses = model.box_poses(trajectory.at(self.times[idx])[0], planner.reference)
-        joints = np.ascontiguousarray(self.sample_joints[idx])
+        joints = self.visibility_joints
         seen = np.empty(joints.shape[:2])
         occlusion_cost(
             poses.centers, poses.rotations, model.box_half, planner.occluder, planner.camera,
