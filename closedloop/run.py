@@ -9,7 +9,7 @@ predictor answers, the planner replans, the arm executes. Networks come from
 :func:`hmpo.models.train.train_run`, when missing), so a task is only ever watched by models
 that never saw its sequence. The tuned EKF of a task's fold is chosen the same way: by
 :func:`hmpo.models.baselines.tune_baseline` on the samples of that fold's training folds
-(:func:`hmpo.models.evaluate.training_folds`, exactly what the fold's networks were trained on),
+(:func:`hmpo.models.fold_work.training_folds`, exactly what the fold's networks were trained on),
 once per fold, and its parameters are recorded in ``results.json`` (``tuned_ekf_by_fold``).
 """
 
@@ -42,8 +42,8 @@ from hmpo.loaders.dataset import OcclusionDataset
 from hmpo.models.baselines import TUNED, TunedBaseline, tune_baseline
 from hmpo.models.config import Config, load_config
 from hmpo.models.data import dataset_name
-from hmpo.models.evaluate import training_folds
 from hmpo.models.features import DEFAULT_CACHE, SampleStore
+from hmpo.models.fold_work import training_folds
 from hmpo.models.loading import default_out, load_trained
 from hmpo.models.train import train_run
 from hmpo.planner.arm_model import ArmModel
@@ -106,7 +106,7 @@ class Predictors:
         """Take the tuned baselines that ``hmpo eval`` chose (its ``results.json``,
         ``tuned_by_fold``) instead of tuning again, where they are the very choice
         :meth:`tuned` would make: the same manifests, the same data, EKF and tuning settings,
-        the same samples, and the folds :func:`~hmpo.models.evaluate.training_folds` gives. Any
+        the same samples, and the folds :func:`~hmpo.models.fold_work.training_folds` gives. Any
         other entry (or file) is left out with a line in the log; returns what is reused."""
         name = dataset_name(self.source)
         try:

@@ -116,7 +116,10 @@ class LossConfig:
 
 @dataclass
 class TrainConfig:
-    """Optimiser and schedule; ``seed`` fixes initialisation, shuffling and dropout."""
+    """Optimiser and schedule; ``seed`` fixes initialisation, shuffling and dropout.
+
+    ``validate_every``: the validation fold is scored after every that many epochs and after
+    the last one (the weights do not depend on it; 1: every epoch)."""
 
     epochs: int = 30
     batch_size: int = 32
@@ -126,6 +129,7 @@ class TrainConfig:
     seed: int = 0
     schedule: str = "cosine"
     threads: int | None = None
+    validate_every: int = 1
 
 
 @dataclass

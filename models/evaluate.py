@@ -5,7 +5,8 @@ each dataset and each fold of ``eval.folds`` it trains every variant of
 ``eval.variants`` on the other folds (or resumes / reuses the run under
 ``runs/train/<config>/<dataset>/<variant>/fold<k>``), predicts the fold's
 samples, and runs the baselines on the same samples (the tuned baselines with the
-parameters chosen on that fold's training folds, :func:`tune_baselines`). Predictions of all folds
+parameters chosen on that fold's training folds; the units of one fold are in
+:mod:`hmpo.models.fold_work`, which also runs them in a process pool). Predictions of all folds
 are pooled per model and summarised (:func:`hmpo.models.metrics.summarize`); the
 report (:mod:`hmpo.models.report`) writes the tables, the error-vs-time plots and
 ``results.json``.
@@ -30,26 +31,15 @@ import torch
 
 from hmpo.command import add_set_option
 from hmpo.manifests import ManifestInfo
-from hmpo.models.ablation import blank_features, blanked_batches, blanked_summary
-from hmpo.models.baselines import (
-    BASELINES,
-    TUNED,
-    SkeletonTree,
-    TunedBaseline,
-    predict_baseline,
-    tune_baseline,
-)
-from hmpo.models.batches import CachedBatches, dataset_batches, pose_priors, to_device
+from hmpo.models.ablation import blanked_summary
+from hmpo.models.baselines import BASELINES, TUNED
 from hmpo.models.config import Config, load_config
-from hmpo.models.data import dataset_name, is_synthetic, make_dataset, twin_samples
-from hmpo.models.factory import build_encoder
-from hmpo.models.features import DEFAULT_CACHE, SampleStore, sample_frames
+from hmpo.models.data import dataset_name, is_synthetic, make_dataset
+from hmpo.models.features import DEFAULT_CACHE, SampleStore
+from hmpo.models.fold_work import FoldInputs, fold_baselines, run_pool, train_and_predict
 from hmpo.models.goals import goals, goals_table
-from hmpo.models.loading import default_out, load_trained
-from hmpo.models.losses import joint_valid_mask
+from hmpo.models.loading import default_out
 from hmpo.models.metrics import (
-    error_distance,
-    error_sums,
     hidden_rate,
     mean_error_cm,
     occluded_frames,
@@ -58,8 +48,7 @@ from hmpo.models.metrics import (
     robot_free_twins,
     summarize,
 )
-from hmpo.models.network import HMPONet
-from hmpo.models.occlusion_cost import SWAPS, swapped_errors
+from hmpo.models.occlusion_cost import SWAPS
 from hmpo.models.probe import feature_probes, probe_targets
 from hmpo.models.report import (
     accuracy_table,
@@ -71,108 +60,8 @@ from hmpo.models.report import (
     probe_table,
     write_report,
 )
-from hmpo.models.train import pick_device, train_run
+from hmpo.models.train import pick_device
 from hmpo.models.variants import VARIANTS, get_variant
-from hmpo.skeletons import JointSet, get_joint_set
-
-
-def _joint_set(name: str) -> JointSet:
-    from hmpo.testing.samples import SYNTHETIC_JOINTS
-
-    return SYNTHETIC_JOINTS if name == SYNTHETIC_JOINTS.name else get_joint_set(name)
-
-
-def joint_split(
-    pred: torch.Tensor, batch: dict[str, torch.Tensor], valid: torch.Tensor
-) -> dict[str, torch.Tensor]:
-    """(N, K) summed errors (m) and joint counts of the joints the robot hides in the current
-    frame (``hidden_*``) and of those measured in it (``measured_*``), for errors pooled over
-    joints (:func:`hmpo.models.metrics.pooled_error_cm`)."""
-    seen_now = batch["skeleton_visible"][:, -1].bool()[:, None]  # (N, 1, J)
-    out = {}
-    for name, group in (("hidden", ~seen_now), ("measured", seen_now)):
-        total, n = error_sums(pred, batch["future_joints"], valid & group)
-        out[f"{name}_sum"], out[f"{name}_n"] = total.cpu(), n.cpu()
-    return out
-
-
-def predict_model(model: HMPONet, batches, device: torch.device) -> dict[str, np.ndarray]:
-    """Per sample over ``batches``: d_err per horizon (m), predicted class, index, the
-    occlusion head's hits / known joints (degree of occlusion > 0.5 against hidden), its
-    (K, J) probabilities ``occlusion_prob`` (float32), the (K, J) ``visibility``
-    targets (int8: 1 seen, 0 hidden, -1 unknown) and the :func:`joint_split` sums."""
-    model.eval().to(device)
-    split = ("hidden_sum", "hidden_n", "measured_sum", "measured_n")
-    keys = ("err", "pred", "index", "hit", "known", "prob", "vis", *split)
-    parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
-    with torch.no_grad():
-        for b in batches:
-            b = to_device(b, device)
-            out = model(b)
-            valid = joint_valid_mask(b)
-            parts["err"].append(error_distance(out["joints"], b["future_joints"], valid).cpu())
-            for k, v in joint_split(out["joints"], b, valid).items():
-                parts[k].append(v)
-            parts["pred"].append(out["action_logits"].argmax(-1).cpu())
-            parts["index"].append(b["index"].cpu())
-            known = b["visibility"] >= 0
-            hit = (out["occlusion"] > 0.5) == (b["visibility"] == 0)
-            parts["hit"].append((hit & known).sum((1, 2)).cpu())
-            parts["known"].append(known.sum((1, 2)).cpu())
-            parts["prob"].append(out["occlusion"].float().cpu())
-            parts["vis"].append(b["visibility"].to(torch.int8).cpu())
-    cat = {k: torch.cat(v).numpy() for k, v in parts.items()}
-    return {
-        "err": cat["err"],
-        "pred_action": cat["pred"],
-        "index": cat["index"],
-        "occlusion_hits": cat["hit"],
-        "occlusion_known": cat["known"],
-        "occlusion_prob": cat["prob"],
-        "visibility": cat["vis"],
-        **{k: cat[k] for k in split},
-    }
-
-
-# A lone training fold (an official split's) is tuned over this many groups of its sequences.
-INNER_GROUPS = 5
-
-
-def training_folds(store: SampleStore, fold: int) -> dict[int, dict[str, torch.Tensor]]:
-    """The samples of every fold but ``fold``, by fold, without image features: all that the
-    tuning of the baselines evaluated on ``fold`` may see.
-
-    A product with a single training fold (an official split: test 0, train 1) has nothing
-    to hold out in turn, so that fold's sequences are dealt into ``INNER_GROUPS`` groups
-    (every ``INNER_GROUPS``-th sequence; a lone sequence into consecutive stretches; keys
-    ``100 f + g``): still nothing but training data.
-    """
-    others = [int(f) for f in np.unique(store.folds) if f != fold]
-    if len(others) == 1 and store.sequences is not None:
-        (only,) = others
-        idx = np.flatnonzero(store.folds == only)
-        sequences, ordinal = np.unique(store.sequences[idx], return_inverse=True)
-        if len(sequences) >= 2:
-            groups = ordinal % INNER_GROUPS
-        else:  # one sequence: consecutive stretches of it
-            groups = np.arange(len(idx)) * INNER_GROUPS // max(len(idx), 1)
-        return {100 * only + int(g): store.batch(idx[groups == g], ()) for g in np.unique(groups)}
-    return {f: store.batch(np.flatnonzero(store.folds == f), ()) for f in others}
-
-
-def tune_baselines(
-    store: SampleStore, fold: int, config: Config, tree: SkeletonTree
-) -> dict[str, TunedBaseline]:
-    """Parameters of every tuned baseline of ``config.eval.baselines`` for validating on
-    ``fold``, chosen by leave-one-out over the other folds (``fold`` itself is never read)."""
-    names = [b for b in config.eval.baselines if b in TUNED]
-    if not names:
-        return {}
-    folds = training_folds(store, fold)
-    horizons, dt = config.data.horizons, store.history_dt
-    return {
-        n: tune_baseline(n, folds, horizons, dt, tree, config.ekf, config.tuning) for n in names
-    }
 
 
 def probe_store(source: str, config: Config, store: SampleStore, log=print) -> dict:
@@ -191,57 +80,6 @@ def probe_store(source: str, config: Config, store: SampleStore, log=print) -> d
     if not targets:
         return {}
     return feature_probes(store.features, targets, store.folds)
-
-
-def _blank_sets(channels: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
-    """What is blanked in each extra prediction: ``all`` image channels at once, then each
-    channel alone (the same prediction when there is only one)."""
-    sets = {"all": channels}
-    if len(channels) > 1:
-        sets.update({c: (c,) for c in channels})
-    return sets
-
-
-def _silent(*_args) -> None:
-    pass
-
-
-def _train_one(source: str, config: Config, variant: str, fold: int, run_dir: str,
-               cache_dir: str) -> dict:  # fmt: skip
-    return train_run(source, config, variant, fold, run_dir, "cpu", cache_dir, log=_silent)
-
-
-def train_in_parallel(
-    source: str,
-    config: Config,
-    runs: list[tuple[str, int, Path]],
-    cache_dir: str | os.PathLike,
-    workers: int,
-    log=print,
-) -> None:
-    """Train ``runs`` ((variant, fold, run directory)) in ``workers`` processes on the CPU.
-
-    With cached features a training is one thread of small matrix products, so one process
-    per core trains that many runs at once; each run is seeded by itself, so its weights do
-    not depend on ``workers`` or on the order. Finished runs are skipped by
-    :func:`~hmpo.models.train.train_run`, so the evaluation loop then only loads them."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    log(f"eval: training {len(runs)} runs in {workers} processes")
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {
-            pool.submit(_train_one, source, config, v, f, str(d), str(cache_dir)): (v, f)
-            for v, f, d in runs
-        }
-        for done, future in enumerate(as_completed(futures), start=1):
-            v, f = futures[future]
-            summary = future.result()
-            final = summary.get("final") or {}
-            err = final.get("val_err_cm_3s")
-            log(f"eval: trained {v} fold {f} ({done}/{len(runs)})"
-                + (f": err@3s {err:.1f} cm" if err is not None else ""))  # fmt: skip
 
 
 class _Pool:
@@ -269,11 +107,9 @@ def evaluate_dataset(
     """Results of every model on one dataset (pooled over ``config.eval.folds``)."""
     name = dataset_name(source)
     variants = [get_variant(v) for v in config.eval.variants]
-    cached = not config.backbone.is_trainable() and config.backbone.cache_features
-    channels = sorted({c for v in variants for c in v.image_channels}) if cached else []
-    encoders = {c: build_encoder(config, c) for c in channels}
     t0 = time.perf_counter()
-    store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
+    inputs = FoldInputs.load(source, config, cache_dir, device, log)
+    store = inputs.store
     timing = {
         "features_s": time.perf_counter() - t0,
         "baselines_s": 0.0,
@@ -290,24 +126,25 @@ def evaluate_dataset(
             f"{t} {p['gain']:.2f}" for t, p in by_target.items() if p["gain"] is not None
         )
         log(f"eval: feature probe {c}: gain {gains}")
-    crop = int(config.data.crop)
-    blanks = blank_features(encoders, crop, store.features) if cached else {}
-    tree = SkeletonTree.from_joint_set(_joint_set(store.joint_set))
-    frames = sample_frames(source, store)
-    twins = None if frames is None else twin_samples(frames, store.meta["augmented"].numpy())
     horizons = config.data.horizons
     pools = {m: _Pool() for m in list(config.eval.baselines) + [v.name for v in variants]}
     training: dict[str, list[dict]] = {v.name: [] for v in variants}
     tuned_by_fold: dict[str, list[dict]] = {b: [] for b in config.eval.baselines if b in TUNED}
     base_rates: list[list[float]] = []
-    if cached and device.type == "cpu" and config.eval.train_workers > 1:
+    pooled_baselines: dict[int, dict] = {}
+    pooled_runs: dict[tuple[str, int], dict] = {}
+    if inputs.cached and device.type == "cpu" and config.eval.train_workers > 1:
+        # timing: train_s is then the pool's wall time; tuning, baselines and blanking ran in
+        # it too, and their keys sum their units' own seconds.
         t1 = time.perf_counter()
         runs = [
             (v.name, fold, default_out(config, source, v.name, fold, train_root))
             for fold in config.eval.folds
             for v in variants
         ]
-        train_in_parallel(source, config, runs, cache_dir, config.eval.train_workers, log)
+        pooled_baselines, pooled_runs = run_pool(
+            source, config, runs, cache_dir, config.eval.train_workers, log
+        )
         timing["train_s"] += time.perf_counter() - t1
     for fold in config.eval.folds:
         val_idx, train_idx = store.indices("val", fold), store.indices("train", fold)
@@ -315,109 +152,48 @@ def evaluate_dataset(
             raise ValueError(f"{name}: fold {fold} has no validation or no training samples")
         meta = store.batch(val_idx, ())
         occluded = occluded_frames(meta["skeleton_visible"], meta["augmented"]).numpy()
-        valid = joint_valid_mask(meta)
         common = {
             "occluded": occluded,
             "fold": np.full(len(val_idx), fold),
             "action": meta["action"].numpy(),
         }
-        if frames is not None:
+        if inputs.frames is not None:
             common["robot_free"] = robot_free_twins(
-                frames[val_idx], meta["augmented"].numpy(), occluded
+                inputs.frames[val_idx], meta["augmented"].numpy(), occluded
             )
-        mean_pose, mean_future = pose_priors(CachedBatches(store, train_idx, (), 1024))
         # The occlusion head's reference forecast: the training folds' hidden rate per horizon.
         rate = [
             np.nan if r is None else r for r in hidden_rate(store.meta["visibility"][train_idx])
         ]
         base_rates.append(rate)
         base = np.tile(np.asarray(rate, dtype=np.float32), (len(val_idx), 1))
-        t1 = time.perf_counter()
-        tuned = tune_baselines(store, fold, config, tree)
-        timing["tuning_s"] += time.perf_counter() - t1
-        for b, params in tuned.items():
+        done = pooled_baselines.get(fold) or fold_baselines(inputs, fold, config)
+        timing["tuning_s"] += done["tuning_s"]
+        timing["baselines_s"] += done["baselines_s"]
+        for b, params in done["tuned"].items():
             tuned_by_fold[b].append({"fold": int(fold), **params.to_dict()})
             noise = "" if params.noise_scale is None else f", noise x{params.noise_scale:g}"
             decay = "constant rates" if params.decay_s is None else f"{params.decay_s:g} s"
             log(f"eval: fold {fold}: {b} tuned on folds {list(params.training_folds)}: decay "
                 f"{decay}{noise}, blend toward the last pose {list(params.blend)}")  # fmt: skip
-        t1 = time.perf_counter()
         for b in config.eval.baselines:
-            pred = predict_baseline(
-                b,
-                meta,
-                horizons,
-                store.history_dt,
-                tree,
-                mean_pose.double(),
-                config.ekf,
-                mean_future,
-                tuned.get(b),
-            )
-            err = error_distance(pred, meta["future_joints"], valid).numpy()
-            split = {k: v.numpy() for k, v in joint_split(pred, meta, valid).items()}
-            pools[b].add(err=err, **split, **common)
-        timing["baselines_s"] += time.perf_counter() - t1
+            pools[b].add(**done["arrays"][b], **common)
         for v in variants:
-            run_dir = default_out(config, source, v.name, fold, train_root)
-            t2 = time.perf_counter()
-            summary = train_run(
-                source, config, v.name, fold, run_dir, str(device), cache_dir, log=log, store=store
-            )
-            timing["train_s"] += time.perf_counter() - t2
+            run = pooled_runs.get((v.name, fold))
+            if run is None:
+                run_dir = default_out(config, source, v.name, fold, train_root)
+                run = train_and_predict(inputs, config, v.name, fold, run_dir, device,
+                                        cache_dir, log)  # fmt: skip
+                timing["train_s"] += run["train_s"]
+            timing["blanking_s"] += run["blanking_s"]
+            summary, arrays = run["summary"], run["arrays"]
             training[v.name].append(
                 {k: summary.get(k) for k in ("epochs", "train_samples_per_s", "peak_rss_mb", "out")}
             )
-            model = load_trained(run_dir, config, v.name)
-            if cached:
-                batches = CachedBatches(store, val_idx, v.image_channels, config.eval.batch_size)
-            else:
-                ds = make_dataset(
-                    source, "val", fold, v.image_channels + ("skeleton",), config.data
-                )
-                batches = dataset_batches(ds, config.eval.batch_size, config.data.num_workers)
-            out = predict_model(model, batches, device)
-            if not np.array_equal(out["index"], meta["index"].numpy()):
+            if not np.array_equal(arrays["index"], meta["index"].numpy()):
                 raise RuntimeError(f"{name} fold {fold}: {v.name} predicted other samples")
-            blanked = {}
-            t3 = time.perf_counter()
-            for key, blank in _blank_sets(v.image_channels).items():
-                if cached:
-                    plain = CachedBatches(store, val_idx, v.image_channels, config.eval.batch_size)
-                else:  # images are not rendered for the blanked channels: inserted blank
-                    keep = tuple(c for c in v.image_channels if c not in blank)
-                    ds = make_dataset(source, "val", fold, keep + ("skeleton",), config.data)
-                    plain = dataset_batches(ds, config.eval.batch_size, config.data.num_workers)
-                res = predict_model(model, blanked_batches(plain, blank, blanks, crop), device)
-                if not np.array_equal(res["index"], out["index"]):
-                    raise RuntimeError(f"{name} fold {fold}: {v.name} blanked other samples")
-                blanked[f"err_blank_{key}"] = res["err"]
-            timing["blanking_s"] += time.perf_counter() - t3
-            from_twin = {}
-            if cached and twins is not None:
-                # Which input carries the occluded frames' cost (hmpo.models.occlusion_cost).
-                swapped = swapped_errors(model, store, val_idx[occluded], twins,
-                                         v.image_channels, device, config.eval.batch_size)  # fmt: skip
-                for what, err in swapped.items():
-                    full = np.full(out["err"].shape, np.nan, dtype=np.float32)
-                    full[occluded] = err
-                    from_twin[f"err_{what}_from_twin"] = full
-            pools[v.name].add(
-                err=out["err"],
-                pred_action=out["pred_action"],
-                occlusion_hits=out["occlusion_hits"],
-                occlusion_known=out["occlusion_known"],
-                occlusion_prob=out["occlusion_prob"],
-                visibility=out["visibility"],
-                hidden_sum=out["hidden_sum"],
-                hidden_n=out["hidden_n"],
-                measured_sum=out["measured_sum"],
-                measured_n=out["measured_n"],
-                occlusion_base=base,
-                **blanked,
-                **from_twin,
-                **common,
-            )
+            pools[v.name].add(**{k: a for k, a in arrays.items() if k != "index"},
+                              occlusion_base=base, **common)  # fmt: skip
     models = {}
     for m, pool in pools.items():
         is_net = m in VARIANTS

@@ -100,6 +100,7 @@ def run_identity(config: Config, source: str, variant: str, fold: int) -> dict:
     """What a checkpoint must match to be resumed."""
     d = config.to_dict()
     d["train"].pop("threads", None)  # speed only: a run may resume with other threads
+    d["train"].pop("validate_every", None)  # what is logged, not what is learnt
     d["data"].pop("num_workers", None)
     parts = {k: d[k] for k in ("data", "backbone", "network", "loss", "train")}
     blob = json.dumps({**parts, "input_format": INPUT_FORMAT}, sort_keys=True)
@@ -334,13 +335,15 @@ def train_run(
             "train_samples_per_s": n_seen * world / max(seconds, 1e-9),
             "lr": opt.param_groups[0]["lr"],
         }
-        row.update(validate(model, data.val, dev, config))
+        every = max(1, int(config.train.validate_every))
+        scored = ""
+        if epoch + 1 == epochs or (epoch + 1) % every == 0:
+            row.update(validate(model, data.val, dev, config))
+            scored = (f" val {row['val_loss']:.4f} err@3s {row['val_err_cm_3s']:.1f} cm acc "
+                      f"{row['val_accuracy']:.1f}%")  # fmt: skip
         history.append(row)
-        say(
-            f"  epoch {epoch + 1}/{epochs}: loss {row['train_loss']:.4f} val {row['val_loss']:.4f}"
-            f" err@3s {row['val_err_cm_3s']:.1f} cm acc {row['val_accuracy']:.1f}% "
-            f"({row['train_samples_per_s']:.0f} samples/s)"
-        )
+        say(f"  epoch {epoch + 1}/{epochs}: loss {row['train_loss']:.4f}{scored} "
+            f"({row['train_samples_per_s']:.0f} samples/s)")  # fmt: skip
         summary = _summary(history, data, peak_rss_mb())
         if rank == 0:
             save_checkpoint(

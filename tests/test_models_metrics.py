@@ -100,7 +100,7 @@ def test_pooled_errors_count_every_joint_once_not_every_frame():
 
 
 def test_joint_split_groups_by_the_current_frames_visibility():
-    from hmpo.models.evaluate import joint_split
+    from hmpo.models.fold_work import joint_split
 
     truth = torch.zeros(1, 2, 3, 3)
     pred = truth.clone()

@@ -79,6 +79,20 @@ def test_resume_gives_identical_weights(tmp_path, trainable):
     assert load_checkpoint(kept / CHECKPOINT)["identity"] == old
 
 
+def test_validating_less_often_learns_the_same_weights(tmp_path):
+    overrides = {"train.epochs": 3, "network.dropout": 0.3}
+    every = _run(tmp_path, "every", load_config("tiny", overrides))
+    sparse = _run(tmp_path, "sparse", load_config("tiny", {**overrides, "train.validate_every": 2}))
+    history = json.loads((tmp_path / "sparse" / "history.json").read_text())
+    assert ["val_loss" in row for row in history] == [False, True, True]  # 2nd and last
+    assert sparse["final"]["val_err_cm_3s"] == every["final"]["val_err_cm_3s"]
+    a = load_checkpoint(tmp_path / "every" / CHECKPOINT)
+    b = load_checkpoint(tmp_path / "sparse" / CHECKPOINT)
+    assert a["identity"] == b["identity"]  # the same run: either resumes the other
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
+
+
 def test_rebuilt_data_retrains_and_keeps_the_old_run(tmp_path):
     config = load_config("tiny", {"train.epochs": 1})
     out = tmp_path / "run"
@@ -194,3 +208,20 @@ def test_cross_validation_writes_tables_plots_and_results(tmp_path):
     # Synthetic samples have no frames, so no robot-free twins: said, not left blank.
     assert "No robot-free twins" in (out / "table_occlusion_cost.md").read_text()
     assert all("n_occluded_robot_free" not in m for m in models.values())
+
+
+def test_cross_validation_in_a_process_pool_gives_the_serial_results(tmp_path):
+    """eval.train_workers 2 trains, tunes and predicts in two worker processes: every
+    number but the timings is the one the single process gives."""
+    results = {}
+    for workers in (1, 2):
+        config = load_config("tiny", {"train.epochs": 1, "eval.train_workers": workers})
+        out = tmp_path / f"eval{workers}"
+        evaluate(["synthetic:60"], config, out, tmp_path / f"train{workers}", "cpu",
+                 tmp_path / "cache", log=_quiet)  # fmt: skip
+        models = json.loads((out / "results.json").read_text())["datasets"]["synthetic"]["models"]
+        for m in models.values():
+            for run in m.pop("training", []):
+                assert run["epochs"] == 1
+        results[workers] = models
+    assert results[2] == results[1]

@@ -19,8 +19,8 @@ from hmpo.models.baselines import SkeletonTree, predict_baseline, tune_baseline,
 from hmpo.models.baselines.extrapolation import constant_velocity, rate_integral
 from hmpo.models.baselines.tuning import TunedBaseline
 from hmpo.models.config import EKFConfig, TuningConfig, load_config
-from hmpo.models.evaluate import training_folds, tune_baselines
 from hmpo.models.features import SampleStore
+from hmpo.models.fold_work import training_folds, tune_baselines
 from hmpo.models.losses import joint_valid_mask
 from hmpo.models.metrics import CM, error_distance
 from hmpo.models.report import VERDICT_RULE, claims, claims_text, verdict
