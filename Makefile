@@ -39,17 +39,30 @@ PY := $(VENV)/bin/python
 PACKAGE_DIRS := pipeline manifests renderers loaders models planner closedloop
 HMPO := $(VENV)/bin/hmpo
 STAMP := $(VENV)/.hmpo-installed
+# make demo installs only what the demo runs (the NTU copy's AVIs need PyAV): not the test
+# tools, Ray or Rerun, about 50 s less on a fresh machine; any other target adds the rest.
+DEMO_EXTRAS ?= video
+DEMO_STAMP := $(VENV)/.hmpo-installed-demo
 
 .PHONY: venv test lint format demo demo-data inspect bench augment train eval plan-eval view pretrain clean
 
 # After the install, numba's on-disk caches are dropped: they name the modules they were
 # compiled in and are rebuilt on first use, so a renamed module never loads a stale one.
-$(STAMP): pyproject.toml Makefile
+define install
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(TORCH)
-	$(PY) -m pip install -q -e ".[$(EXTRAS)]"
+	$(PY) -m pip install -q -e ".[$(1)]"
 	find hmpo $(PACKAGE_DIRS) -path '*/__pycache__/*' -name '*.nb[ic]' -delete
+endef
+
+# The full install holds the demo's, so it stamps both.
+$(STAMP): pyproject.toml Makefile
+	$(call install,$(EXTRAS))
+	touch $(DEMO_STAMP) $@
+
+$(DEMO_STAMP): pyproject.toml Makefile
+	$(call install,$(DEMO_EXTRAS))
 	touch $@
 
 venv: $(STAMP)
@@ -79,7 +92,7 @@ demo-data: venv
 
 # The demo end to end on the embedded default dataset: build, inspect, augment, train and
 # evaluate every predictor, closed-loop planning, and runs/demo/REPORT.md.
-demo: venv
+demo: $(DEMO_STAMP)
 	$(HMPO) demo --root $(DEMO_ROOT) --workers $(WORKERS)
 
 # Reproduces models/weights/demo_encoders.pt from scratch (about 35 min on 2 cores): a

@@ -142,8 +142,10 @@ def evaluate_dataset(
             for fold in config.eval.folds
             for v in variants
         ]
+        folds = list(config.eval.folds)
+        workers = config.eval.train_workers
         pooled_baselines, pooled_runs = run_pool(
-            source, config, runs, cache_dir, config.eval.train_workers, log
+            source, config, folds, runs, cache_dir, workers, log
         )
         timing["train_s"] += time.perf_counter() - t1
     for fold in config.eval.folds:

@@ -328,13 +328,15 @@ def _run_unit(source, config, variant, fold, run_dir, cache_dir) -> dict:
 def run_pool(
     source: str,
     config: Config,
+    folds: list[int],
     runs: list[tuple[str, int, Path]],
     cache_dir: str | os.PathLike,
     workers: int,
     log: Callable[[str], None] = print,
 ) -> tuple[dict[int, dict], dict[tuple[str, int], dict]]:
-    """Every fold's :func:`fold_baselines` and every run's :func:`train_and_predict`
-    (``runs``: (variant, fold, run directory)) in ``workers`` processes on the CPU.
+    """The :func:`fold_baselines` of every fold of ``folds`` and every run's
+    :func:`train_and_predict` (``runs``: (variant, fold, run directory)) in ``workers``
+    processes on the CPU.
 
     With cached features a training is one thread of small matrix products, so one process
     per core trains that many runs at once; the baselines of a fold run beside them. Each
@@ -343,9 +345,8 @@ def run_pool(
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    folds = sorted({f for _, f, _ in runs})
-    log(f"eval: training {len(runs)} runs in {workers} processes, the baselines of "
-        f"{len(folds)} folds beside them")  # fmt: skip
+    log(f"eval: {len(runs)} trainings and the baselines of {len(folds)} folds in {workers} "
+        "processes")  # fmt: skip
     ctx = mp.get_context("spawn")
     baselines: dict[int, dict] = {}
     trained: dict[tuple[str, int], dict] = {}
