@@ -112,6 +112,9 @@ class LossConfig:
     # An augmented sample's predicted joints against the network's own prediction on the
     # original (robot-free) sample of the same frame, held fixed (cached features only).
     twin_consistency: float = 0.0
+    # The joint loss of occluded frames (augmented, a joint hidden in the current frame; the
+    # evaluation's occluded frames) weighted this much against the others (1: the paper's).
+    occluded_weight: float = 1.0
 
 
 @dataclass

@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from hmpo.models.config import LossConfig
+from hmpo.models.metrics import occluded_frames
 from hmpo.models.pose import observed_mask
 
 
@@ -27,12 +28,20 @@ def joint_valid_mask(batch: dict[str, torch.Tensor]) -> torch.Tensor:
     return valid
 
 
-def joint_distance_loss(pred: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+def joint_distance_loss(
+    pred: torch.Tensor, batch: dict[str, torch.Tensor], occluded_weight: float = 1.0
+) -> torch.Tensor:
+    """Mean distance (m) over valid future joints; with ``occluded_weight`` != 1 the joints of
+    occluded frames (:func:`hmpo.models.metrics.occluded_frames`) count that many times."""
     valid = joint_valid_mask(batch)
     # eps keeps the gradient finite where prediction and truth coincide.
     dist = ((pred - batch["future_joints"].to(pred)).pow(2).sum(-1) + 1e-9).sqrt()
-    n = valid.sum()
-    return (dist * valid).sum() / n.clamp(min=1)
+    if occluded_weight == 1.0:
+        return (dist * valid).sum() / valid.sum().clamp(min=1)
+    occluded = occluded_frames(batch["skeleton_visible"], batch["augmented"])
+    weight = 1.0 + (occluded_weight - 1.0) * occluded.to(dist)[:, None, None]
+    weighted = valid * weight
+    return (dist * weighted).sum() / weighted.sum().clamp(min=1e-9)
 
 
 def twin_consistency_loss(
@@ -75,7 +84,7 @@ def hmpo_loss(
     """Weighted total and the parts (as floats, for logging)."""
     w = weights or LossConfig()
     parts = {
-        "joints": joint_distance_loss(out["joints"], batch),
+        "joints": joint_distance_loss(out["joints"], batch, w.occluded_weight),
         "action": action_loss(out["action_logits"], batch["action"]),
         "occlusion": occlusion_loss(out["occlusion_logits"], batch["visibility"]),
         "confidence": F.binary_cross_entropy_with_logits(

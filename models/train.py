@@ -101,6 +101,9 @@ def run_identity(config: Config, source: str, variant: str, fold: int) -> dict:
     d = config.to_dict()
     d["train"].pop("threads", None)  # speed only: a run may resume with other threads
     d["train"].pop("validate_every", None)  # what is logged, not what is learnt
+    if d["loss"].get("occluded_weight") == 1.0:
+        # Added later: at its default a run keeps the identity it had before the option.
+        d["loss"].pop("occluded_weight")
     d["data"].pop("num_workers", None)
     parts = {k: d[k] for k in ("data", "backbone", "network", "loss", "train")}
     blob = json.dumps({**parts, "input_format": INPUT_FORMAT}, sort_keys=True)

@@ -332,3 +332,22 @@ def test_the_relative_skeleton_input_reads_hidden_joints_as_unmoved():
     torch.testing.assert_close(x[:, 0, 4 * j :], current.mean(1))
     with pytest.raises(ValueError, match="skeleton_input"):
         build_model(load_config("tiny", {"network.skeleton_input": "raw"}), "skeleton", j, 3)
+
+
+def test_the_occluded_weight_counts_occluded_frames_that_many_times():
+    from hmpo.models.losses import joint_distance_loss
+
+    # Two samples, one future joint each, errors 1 m (an occluded frame: augmented, its
+    # current joint hidden) and 3 m (an original frame).
+    batch = {
+        "future_joints": torch.zeros(2, 1, 1, 3),
+        "future_joints_valid": torch.ones(2, 1, 1, dtype=torch.bool),
+        "skeleton_visible": torch.tensor([[[False]], [[True]]]),
+        "augmented": torch.tensor([True, False]),
+    }
+    pred = torch.tensor([1.0, 3.0]).view(2, 1, 1, 1) * torch.tensor([1.0, 0.0, 0.0])
+    assert float(joint_distance_loss(pred, batch)) == pytest.approx(2.0)
+    assert float(joint_distance_loss(pred, batch, 3.0)) == pytest.approx((3 * 1 + 3) / 4)
+    # Hidden in an original (robot-free) frame is no occlusion by the robot: weight 1.
+    batch["augmented"] = torch.tensor([False, False])
+    assert float(joint_distance_loss(pred, batch, 3.0)) == pytest.approx(2.0)
