@@ -32,7 +32,7 @@ from hmpo.closedloop.metrics import (
 from hmpo.formatting import format_number
 from hmpo.models.report import FAMILIES, VERDICT_RULE, verdict
 from hmpo.reference import PAPER
-from hmpo.renderers import JointState, RobotRenderer
+from hmpo.renderers import JointState
 from hmpo.renderers.compositing import at_camera_size
 
 # The paper's effects come from hmpo.reference, the one verdict rule from hmpo.models.report.
@@ -536,7 +536,7 @@ def trajectory_strip(path: Path, tasks, curves, dataset, model, n_frames: int = 
         return None
     k = _pick_task(curves)
     task = tasks[k]
-    renderer = RobotRenderer(camera_stream=dataset.camera_stream)
+    renderer = dataset.robot_renderer()  # the product's robot, checked against its manifest
     cam = dataset.colour_camera
     world_to_cam = np.linalg.inv(task.scene.camera_pose)
     rows = []

@@ -203,25 +203,24 @@ class ArmModel:
     def body_allowed(self) -> np.ndarray:
         """(B_arm, B_body) False for arm/body box pairs that overlap in >= 95% of 200 random
         in-limit arm configurations: boxes of links mounted on one another (the shoulder on
-        the torso), whose loose OBBs always touch. Every other pair is a self-collision check.
+        the torso), whose loose OBBs always touch, and the pairs of the spec's
+        ``links.allowed_contacts``. Every other pair is a self-collision check.
         """
-        from .geometry import box_box
+        from .geometry import overlap_matrix
 
         rng = np.random.default_rng(0)
         ref = np.asarray(self.robot.default_pose, dtype=np.float64)
         q = rng.uniform(self.lower, self.upper, (200, self.n_plan))
         poses = self.box_poses(q, ref)
         bc, bR, bh = self.body_boxes(ref)
-        hits = np.zeros((len(self.box_half), len(bh)))
-        for s in range(len(q)):
-            for b in range(len(self.box_half)):
-                for o in range(len(bh)):
-                    d, _, _ = box_box(
-                        poses.centers[s, b], poses.rotations[s, b], self.box_half[b],
-                        bc[o], bR[o], bh[o],
-                    )  # fmt: skip
-                    hits[b, o] += d > 0
-        return hits / len(q) < 0.95
+        hits = overlap_matrix(poses.centers, poses.rotations, self.box_half, bc, bR, bh).sum(0)
+        allowed = hits / len(q) < 0.95
+        spec = self.robot.spec
+        for b, arm_link in enumerate(self.box_names):
+            for o, other in enumerate(self.body_box_names[:-1]):  # not the camera keep-out
+                if spec.contact_allowed(arm_link, other):
+                    allowed[b, o] = False
+        return allowed
 
     def _lever_arms(self) -> np.ndarray:
         """Configuration-independent bound r_m on |x - p_m| for any point x of a box joint m moves.

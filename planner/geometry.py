@@ -166,6 +166,32 @@ def box_box_overlap(c1, R1, h1, c2, R2, h2, g_t, g_r, need_gap=True):
 
 
 @njit(cache=True)
+def overlap_matrix(centers, rotations, half, other_c, other_R, other_h):
+    """(S, B, O) whether box b of sample s (``centers`` (S, B, 3), ``rotations`` (S, B, 3, 3),
+    ``half`` (B, 3)) overlaps box o of a fixed set (``other_*``): :func:`box_box_overlap` > 0,
+    for every pair at once."""
+    n_samples, n_boxes, n_other = centers.shape[0], centers.shape[1], other_c.shape[0]
+    out = np.zeros((n_samples, n_boxes, n_other), dtype=np.bool_)
+    g_t = np.zeros(3)
+    g_r = np.zeros(3)
+    for s in range(n_samples):
+        for b in range(n_boxes):
+            for o in range(n_other):
+                v = box_box_overlap(
+                    centers[s, b],
+                    rotations[s, b],
+                    half[b],
+                    other_c[o],
+                    other_R[o],
+                    other_h[o],
+                    g_t,
+                    g_r,
+                )
+                out[s, b, o] = v > 0.0
+    return out
+
+
+@njit(cache=True)
 def _quad_min(a, b, c, lo, hi):
     # Minimum of a s^2 + b s + c on [lo, hi] (a >= 0).
     if a > _EPS:

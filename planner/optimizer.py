@@ -24,7 +24,7 @@ from scipy.optimize import Bounds, minimize
 from .arm_model import ArmModel
 from .config import PlannerConfig
 from .costs import human_collision_cost, limit_cost, smoothness_cost, static_collision_cost
-from .geometry import Boxes, box_box
+from .geometry import Boxes, overlap_matrix
 from .human import HumanPrediction, capsule_radius
 from .occlusion_cost import joint_weights, occlusion_cost
 from .solver import minimize_lbfgs
@@ -288,16 +288,12 @@ class Planner:
         n_obs = len(self.obstacles)
         self.allowed[:] = True
         self.allowed[:, n_obs:] = self.model.body_allowed
-        for b in range(len(self.model.box_half)):
-            for o in range(len(self.body)):
-                k = n_obs + o
-                depth, _, _ = box_box(
-                    poses.centers[0, b], poses.rotations[0, b], self.model.box_half[b],
-                    self.static_boxes.centers[k], self.static_boxes.rotations[k],
-                    self.static_boxes.half_extents[k],
-                )  # fmt: skip
-                if depth > 0:
-                    self.allowed[b, k] = False
+        touching = overlap_matrix(
+            poses.centers, poses.rotations, self.model.box_half,
+            self.static_boxes.centers[n_obs:], self.static_boxes.rotations[n_obs:],
+            self.static_boxes.half_extents[n_obs:],
+        )[0]  # fmt: skip
+        self.allowed[:, n_obs:] &= ~touching
 
     def n_segments(self, duration: float) -> int:
         return max(self.config.min_segments, int(round(duration / self.config.waypoint_dt)))

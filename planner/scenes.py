@@ -32,7 +32,7 @@ import numpy as np
 from hmpo.skeletons import KINECT_V2
 
 from .arm_model import ArmModel
-from .geometry import Boxes, box_box
+from .geometry import Boxes, box_box, overlap_matrix
 from .human import HumanMotion
 
 
@@ -158,17 +158,11 @@ def _collision_free(
     model: ArmModel, q_plan, reference, boxes: Boxes, margin: float, allowed=None
 ) -> bool:
     poses = model.box_poses(np.asarray(q_plan)[None], reference)
-    for b in range(len(model.box_half)):
-        for o in range(len(boxes)):
-            if allowed is not None and not allowed[b, o]:
-                continue
-            d, _, _ = box_box(
-                poses.centers[0, b], poses.rotations[0, b], model.box_half[b],
-                boxes.centers[o], boxes.rotations[o], boxes.half_extents[o] + margin,
-            )  # fmt: skip
-            if d > 0:
-                return False
-    return True
+    hits = overlap_matrix(
+        poses.centers, poses.rotations, model.box_half,
+        boxes.centers, boxes.rotations, boxes.half_extents + margin,
+    )[0]  # fmt: skip
+    return not (hits if allowed is None else hits & allowed).any()
 
 
 def _apart(boxes: Boxes, gap: float) -> bool:

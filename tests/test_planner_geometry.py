@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmpo.planner.geometry import Boxes, box_box, rotation_about, segment_box
+from hmpo.planner.geometry import Boxes, box_box, overlap_matrix, rotation_about, segment_box
 
 I3 = np.eye(3)
 H = np.array([0.1, 0.1, 0.1])
@@ -39,6 +39,24 @@ def test_rotated_box_overlap_uses_the_minimum_axis():
     c2 = np.array([0.1 + 0.1 * np.sqrt(2) - 0.02, 0.0, 0.0])
     depth, _, _ = box_box([0, 0, 0], I3, H, c2, R, H)
     assert depth == pytest.approx(0.02, abs=1e-12)
+
+
+def test_overlap_matrix_is_box_box_for_every_pair():
+    rng = np.random.default_rng(5)
+    samples = [[_random_box(rng, 0.25) for _ in range(6)] for _ in range(4)]
+    other = [_random_box(rng, 0.25) for _ in range(5)]
+    c = np.array([[b[0] for b in row] for row in samples])
+    R = np.array([[b[1] for b in row] for row in samples])
+    h = np.array([b[2] for b in samples[0]])
+    oc, oR, oh = (np.array([b[k] for b in other]) for k in range(3))
+    got = overlap_matrix(c, R, h, oc, oR, oh)
+    want = [
+        [[box_box(c[s, b], R[s, b], h[b], oc[o], oR[o], oh[o])[0] > 0 for o in range(5)]
+         for b in range(6)]
+        for s in range(4)
+    ]  # fmt: skip
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.sum() < got.size  # both kinds of pair were drawn
 
 
 def test_sat_gap_never_exceeds_true_distance():

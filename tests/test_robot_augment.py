@@ -36,7 +36,7 @@ CHANNELS = ("occlusion_colour", "occlusion_depth", "skeleton")
 def raw(tmp_path_factory):
     base = tmp_path_factory.mktemp("raw")
     return build_demo_dataset(
-        base / "demo", n_sequences=2, seconds=4.0, fps=5.0, scale=0.25, workers=1, progress=False
+        base / "demo", n_sequences=2, seconds=10.0, fps=5.0, scale=0.25, workers=1, progress=False
     )
 
 
@@ -208,3 +208,26 @@ def test_other_robots_fit_the_scene_and_goals_to_their_reach():
     expected = [max(distance - radius, MIN_OCCLUDER_DISTANCE), distance + radius]
     np.testing.assert_allclose([near, far], expected, atol=1e-9)
     assert space.along_ray(camera, camera + np.array([-1.0, 0.0, 0.0])) is None
+
+
+def test_the_closed_loop_plans_renders_and_reports_with_the_products_robot(product, tmp_path):
+    """``hmpo plan-eval`` on another robot's product: the loop's arm, its renders and the
+    report's figure all take the product's robot (its own joint count)."""
+    import json
+
+    from hmpo.closedloop.plan_eval_command import main
+    from hmpo.closedloop.trace import read_task_trace
+
+    name, out = product
+    plan = tmp_path / "plan_eval"
+    args = [
+        "--manifests", str(out), "--config", "tiny", "--set", "eval.folds=[0]", "--tasks", "1",
+        "--candidates", "2", "--configs", "baseline,hmpo", "--out", str(plan),
+        "--train-root", str(tmp_path / "train"), "--cache-dir", str(tmp_path / "cache"),
+    ]  # fmt: skip
+    assert main(args) == 0
+    results = json.loads((plan / "results.json").read_text())
+    assert results["configs"]["hmpo"]["episodes"] == 1
+    trace = read_task_trace(plan, results["tasks"][0]["task"])
+    assert trace.episodes["hmpo"].q.shape[1] == load_robot(name).n_dof
+    assert (plan / "trajectory_pair.png").stat().st_size > 5_000

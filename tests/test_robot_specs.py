@@ -76,10 +76,10 @@ def test_builtin_robots_shape(robot):
     assert robot.arm_reach() is not None and robot.description_hash
 
 
-def test_pr2_holds_left_arm_at_its_side_and_looks_through_its_head():
+def test_pr2_holds_left_arm_tucked_and_looks_through_its_head():
     pr2 = load_robot("pr2")
     assert "l_shoulder_pan_joint" not in pr2.joint_names
-    assert pr2.held["l_shoulder_lift_joint"] == 1.2
+    assert pr2.held["l_shoulder_lift_joint"] == 1.248526
     # The held arm does not move whatever q: its links stay where the spec put them.
     slot = pr2.link_index("l_gripper_palm_link")
     T = pr2.fk(_configs(pr2))[:, slot]
@@ -94,6 +94,46 @@ def test_pr2_holds_left_arm_at_its_side_and_looks_through_its_head():
     q[1] = 0.5
     np.testing.assert_allclose(pr2.camera_pose(q)[0, :3, 2], [np.cos(0.5), np.sin(0.5), 0],
                                atol=1e-9)  # fmt: skip
+
+
+def _free_share(robot: RobotModel, n: int = 60) -> float:
+    """The share of random in-limit arm configurations whose boxes touch no body box."""
+    from hmpo.planner.arm_model import ArmModel
+    from hmpo.planner.geometry import box_box
+
+    model = ArmModel(robot)
+    reference = robot.default_pose
+    allowed = model.body_allowed
+    q = np.random.default_rng(3).uniform(model.lower, model.upper, (n, model.n_plan))
+    poses = model.box_poses(q, reference)
+    body = model.body_boxes(reference)
+    free = 0
+    for s in range(n):
+        free += not any(
+            allowed[b, o] and box_box(
+                poses.centers[s, b], poses.rotations[s, b], model.box_half[b],
+                body[0][o], body[1][o], body[2][o],
+            )[0] > 0
+            for b in range(len(model.box_half)) for o in range(len(body[2]))
+        )  # fmt: skip
+    return free / n
+
+
+def test_allowed_contacts_free_the_pr2s_right_arm_beside_its_tucked_left_hand(tmp_path):
+    pr2 = load_robot("pr2")
+    from hmpo.planner.arm_model import ArmModel
+
+    model = ArmModel(pr2)
+    pair = (
+        model.box_names.index("r_shoulder_pan_link"),
+        model.body_box_names.index("l_gripper_palm_link"),
+    )
+    others = model.box_names.index("r_forearm_link"), pair[1]
+    assert not model.body_allowed[pair] and model.body_allowed[others]
+    # Without the spec's pairs the shoulder's box swallows the tucked hand in every pose.
+    strict = _spec_file(tmp_path, "pr2", (r"^allowed_contacts = \[\n(    \[.*\],\n)*\]\n", ""))
+    assert _free_share(RobotModel(load_spec(strict))) == 0.0
+    assert _free_share(pr2) > 0.3
 
 
 def test_panda_camera_is_a_fixed_mount_looking_at_the_workspace():
@@ -235,6 +275,11 @@ def test_other_wrong_fields_are_named(tmp_path):
         load_spec(no_camera)
     with pytest.raises(SpecError, match="not a built-in robot"):
         load_spec("kuka")
+    nowhere = _spec_file(tmp_path, "pr2", (r'"l_gripper_\*"', '"l_grip_*"'))
+    _fails(nowhere, "links.allowed_contacts", "['r_shoulder_pan_link', 'l_grip_*'] matches no")
+    single = _spec_file(tmp_path, "pr2", (r'\["r_shoulder_pan_link", "l_forearm_link"\]', '"x"'))
+    with pytest.raises(SpecError, match=r"links\.allowed_contacts: must be a list of \[link"):
+        load_spec(single)
 
 
 # ----------------------------------------------------------------------------- rendering

@@ -164,6 +164,16 @@ def check_spec(spec: RobotSpec, desc: RobotDescription) -> dict[str, float]:
                 " list it",
             )  # fmt: skip
 
+    boxed = [n for n, link in links.items() if link.collisions]
+    arm = [n for n in boxed if n in spec.planner_links]
+    body = [n for n in boxed if n not in spec.planner_links]
+    for pair in spec.allowed_contacts:
+        if not any(spec.contact_allowed(a, b, [pair]) for a in arm for b in body):
+            raise spec.error(
+                "links.allowed_contacts", f"{list(pair)} matches no pair of a links.planner "
+                f"link and another link with <collision> geometry in {where}",
+            )  # fmt: skip
+
     held: dict[str, float] = {}
     used: set[str] = set()
     for name, j in joints.items():

@@ -17,6 +17,7 @@ from __future__ import annotations
 import fnmatch
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -75,6 +76,9 @@ class RobotSpec:
     planner_links: tuple[str, ...]
     end_effector: str
     render_detail: str
+    # Pairs of link names or glob patterns (a planner link, another link) whose boxes the
+    # planner lets touch, as a MoveIt SRDF's disable_collisions.
+    allowed_contacts: tuple[tuple[str, str], ...] = ()
     # The clustering cell of the "fine" render meshes (m); None: the renderer's default.
     render_cell_m: float | None = None
     text: str = field(repr=False, default="")  # the file's bytes as text (hashed into info)
@@ -82,6 +86,17 @@ class RobotSpec:
     def error(self, field_name: str, message: str) -> SpecError:
         """A :class:`SpecError` for ``field_name`` of this spec."""
         return SpecError(self.source, field_name, message)
+
+    def contact_allowed(
+        self, link: str, other: str, pairs: Sequence[tuple[str, str]] | None = None
+    ) -> bool:
+        """Whether ``links.allowed_contacts`` (or its subset ``pairs``) lets the two links
+        touch, in either order."""
+        match = fnmatch.fnmatchcase
+        return any(
+            (match(link, a) and match(other, b)) or (match(link, b) and match(other, a))
+            for a, b in (self.allowed_contacts if pairs is None else pairs)
+        )
 
     def held_value(self, joint: str) -> tuple[float, str] | None:
         """(value, the key that matched) for a joint the spec holds, exact names first."""
@@ -99,7 +114,7 @@ _ALLOWED: dict[str, tuple[str, ...]] = {
     "camera": ("link", "mount", "axes", "streams"),
     "camera.mount": ("xyz", "rpy", "look_at"),
     "joints": ("moving", "chain", "held", "default", "continuous_bound"),
-    "links": ("planner", "end_effector"),
+    "links": ("planner", "end_effector", "allowed_contacts"),
     "render": ("detail", "cell_m"),
 }
 
@@ -219,6 +234,15 @@ def parse_spec(text: str, source: str, folder: Path | None = None) -> RobotSpec:
     end_effector = _need(links, "end_effector", "links", source)
     if not isinstance(end_effector, str) or not end_effector:
         raise SpecError(source, "links.end_effector", "must be a link name")
+    contacts = links.get("allowed_contacts", [])
+    if not isinstance(contacts, list) or not all(
+        isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) and n for n in p)
+        for p in contacts
+    ):
+        raise SpecError(
+            source, "links.allowed_contacts", "must be a list of [link, link] pairs (names or "
+            "glob patterns such as 'l_*')",
+        )  # fmt: skip
 
     render = _table(top.get("render", {}), "render", source)
     detail = render.get("detail", "fine")
@@ -235,7 +259,8 @@ def parse_spec(text: str, source: str, folder: Path | None = None) -> RobotSpec:
         root=root, note=note, camera_link=link, camera_mount=mount, camera_axes=axes,
         camera_streams=streams, moving=moving, chain=chain, held=held, default=default,
         continuous_bound=bound, planner_links=planner, end_effector=end_effector,
-        render_detail=detail, render_cell_m=cell_m, text=text,
+        allowed_contacts=tuple((a, b) for a, b in contacts), render_detail=detail,
+        render_cell_m=cell_m, text=text,
     )  # fmt: skip
 
 
