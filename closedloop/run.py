@@ -289,7 +289,8 @@ def plan_eval(
         "time_s": time.perf_counter() - start,
     }
     for i, task in enumerate(tasks):  # the motion behind the metrics, for `hmpo view`
-        write_task_trace(out, task_trace(task, {c.name: curves[c.name][i] for c in loop_configs}))
+        runs = {c.name: curves[c.name][i] for c in loop_configs}
+        write_task_trace(out, task_trace(task, runs, dataset.index.info.robot))
     write_report(Path(out), results, tasks, curves, dataset, loop_configs, model)
     log(f"plan-eval: wrote {Path(out) / 'results.json'} ({results['time_s']:.0f} s)")
     return results

@@ -2,8 +2,9 @@
 task (``<out>/episodes/task_<N>.npz``) beside results.json (which holds each episode's
 metrics, not its motion).
 
-A trace holds the task's scene (obstacles, start and goal, the recorded person in
-``base_link``) and, per configuration, the executed robot at each frame, the separation and
+A trace holds the robot (its spec, as ``hmpo.robot.load_robot`` takes it, and its description
+hash), the task's scene (obstacles, start and goal, the recorded person in ``base_link``) and,
+per configuration, the executed robot at each frame, the separation and
 occluded-share curves, and every prediction the planner received (times, joints and
 confidences at each replan). ``hmpo view --plan-eval`` reads them (:mod:`hmpo.viewer`).
 """
@@ -20,6 +21,7 @@ import numpy as np
 from hmpo.atomic import atomic_write_bytes
 from hmpo.closedloop.metrics import EpisodeCurves
 from hmpo.closedloop.tasks import Task
+from hmpo.manifests.metadata import RobotInfo
 
 TRACE_FOLDER = "episodes"
 
@@ -30,7 +32,7 @@ class EpisodeTrace:
 
     frame_times: np.ndarray  # (F,) the frames during the task
     frames: np.ndarray  # (F,) manifest frame indices
-    q: np.ndarray  # (F, 10) the robot at those frames
+    q: np.ndarray  # (F, n_dof) the robot at those frames
     hidden: np.ndarray  # (F,) share of the person's joints in view the arm hides
     times: np.ndarray  # (S,) samples of the separation curve
     separation: np.ndarray  # (S,) arm to the true person (m), negative = penetration
@@ -54,10 +56,14 @@ class TaskTrace:
     start_xyz: np.ndarray  # (3,) gripper start
     goal_xyz: np.ndarray  # (3,) gripper goal
     episodes: dict[str, EpisodeTrace]
+    # The robot of the run's product (a trace written before robots had specs: the Fetch).
+    robot_spec: str = "fetch"
+    robot_description_hash: str | None = None
 
 
-def task_trace(task: Task, curves: dict[str, EpisodeCurves]) -> TaskTrace:
-    """The trace of ``task`` from each configuration's :class:`EpisodeCurves` (by name)."""
+def task_trace(task: Task, curves: dict[str, EpisodeCurves], robot: RobotInfo) -> TaskTrace:
+    """The trace of ``task`` from each configuration's :class:`EpisodeCurves` (by name), with
+    ``robot``, the product's robot (``info.json``)."""
     scene = task.scene
     episodes = {
         name: EpisodeTrace(
@@ -77,7 +83,7 @@ def task_trace(task: Task, curves: dict[str, EpisodeCurves]) -> TaskTrace:
     return TaskTrace(
         task.number, task.truth_times, task.truth, np.asarray(scene.human.bones),
         scene.obstacles.centers, scene.obstacles.rotations, scene.obstacles.half_extents,
-        scene.start_xyz, scene.goal_xyz, episodes,
+        scene.start_xyz, scene.goal_xyz, episodes, robot.spec, robot.description_hash,
     )  # fmt: skip
 
 
@@ -86,13 +92,15 @@ def trace_path(out: str | os.PathLike, task: int) -> Path:
     return Path(out) / TRACE_FOLDER / f"task_{int(task):03d}.npz"
 
 
-_SCENE = [f.name for f in fields(TaskTrace) if f.name not in ("task", "episodes")]
+_ROBOT = ("robot_spec", "robot_description_hash")
+_SCENE = [f.name for f in fields(TaskTrace) if f.name not in ("task", "episodes", *_ROBOT)]
 _EPISODE = [f.name for f in fields(EpisodeTrace)]
 
 
 def write_task_trace(out: str | os.PathLike, trace: TaskTrace) -> Path:
     """Write ``trace`` to :func:`trace_path` atomically (hmpo.atomic)."""
     arrays = {name: np.asarray(getattr(trace, name)) for name in _SCENE}
+    arrays.update({name: np.str_(getattr(trace, name)) for name in _ROBOT if getattr(trace, name)})
     arrays["configs"] = np.array(list(trace.episodes), dtype=np.str_)
     for config, episode in trace.episodes.items():
         for name in _EPISODE:
@@ -110,6 +118,7 @@ def read_task_trace(out: str | os.PathLike, task: int) -> TaskTrace:
     path = trace_path(out, task)
     with np.load(path, allow_pickle=False) as z:
         scene = {name: z[name] for name in _SCENE}
+        scene.update({name: str(z[name]) for name in _ROBOT if name in z.files})
         episodes = {
             str(config): EpisodeTrace(
                 **{n: z[f"{config}.{n}"] for n in _EPISODE if f"{config}.{n}" in z.files}

@@ -230,4 +230,8 @@ def test_the_closed_loop_plans_renders_and_reports_with_the_products_robot(produ
     assert results["configs"]["hmpo"]["episodes"] == 1
     trace = read_task_trace(plan, results["tasks"][0]["task"])
     assert trace.episodes["hmpo"].q.shape[1] == load_robot(name).n_dof
+    assert (trace.robot_spec, trace.robot_description_hash) == (
+        name,
+        load_robot(name).description_hash,
+    )  # what `hmpo view --plan-eval` rebuilds the robot from
     assert (plan / "trajectory_pair.png").stat().st_size > 5_000

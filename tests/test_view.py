@@ -23,7 +23,7 @@ from hmpo.manifests import read_manifest
 from hmpo.pipeline.runner import run_job
 from hmpo.pipeline.spec import JobSpec
 from hmpo.planner.human import capsule_radius
-from hmpo.robot import JOINT_NAMES, load_fetch
+from hmpo.robot import JOINT_NAMES, load_fetch, load_robot
 from hmpo.skeletons import KINECT_V1
 from hmpo.testing.datasets import build_utkinect
 from hmpo.viewer import cli as view_cli
@@ -156,9 +156,9 @@ def test_without_rerun_it_says_how_to_install_it(monkeypatch, capsys, tmp_path):
 
 
 # ------------------------------------------------------------------------ closed loop
-def synthetic_trace(task: int = 3) -> TaskTrace:
+def synthetic_trace(task: int = 3, robot_name: str = "fetch") -> TaskTrace:
     rng = np.random.default_rng(0)
-    robot = load_fetch()
+    robot = load_robot(robot_name)
     j, k, c = KINECT_V1.n_joints, 7, 3
     truth_times = np.arange(-5, 21) * 0.2  # frame 5 at t = 0 exactly
     truth = rng.normal([1.5, 0.0, 1.0], 0.3, (len(truth_times), j, 3))
@@ -180,6 +180,7 @@ def synthetic_trace(task: int = 3) -> TaskTrace:
         task, truth_times, truth, np.array(KINECT_V1.bones), np.array([[1.0, 0.5, 0.4]]),
         np.eye(3)[None], np.array([[0.4, 0.3, 0.4]]), np.array([0.6, 0.3, 0.9]),
         np.array([0.2, -0.5, 1.1]), {"baseline": episode(-0.5), "hmpo": episode(0.5)},
+        robot_name, robot.description_hash,
     )  # fmt: skip
 
 
@@ -224,6 +225,28 @@ def test_a_closed_loop_task_reads_back_as_its_trace(tmp_path, capsys):
     assert len(person["time"]) == int((trace.truth_times >= 0).sum())
     keypoints = [len(ids) for ids in person["Points3D:keypoint_ids"]]
     assert keypoints[:3] == [KINECT_V1.n_joints, KINECT_V1.n_joints - 1, KINECT_V1.n_joints]
+
+
+@needs_rerun
+def test_a_trace_of_another_robot_shows_that_robot(tmp_path, capsys):
+    write_task_trace(tmp_path, synthetic_trace(robot_name="panda"))
+    trace = read_task_trace(tmp_path, 3)
+    assert trace.robot_spec == "panda" and trace.episodes["hmpo"].q.shape[1] == 7
+    rrd = tmp_path / "panda.rrd"
+    assert view_cli.main(["--plan-eval", str(tmp_path), "--task", "3", "--out", str(rrd)]) == 0
+    hand = read_rrd(rrd)["/world/hmpo/robot/panda_hand"]
+    np.testing.assert_allclose(
+        np.reshape(hand["Transform3D:translation"], (-1, 3)),
+        load_robot("panda").link_pose(trace.episodes["hmpo"].q, "panda_hand")[:, :3, 3],
+        atol=1e-6,
+    )
+    # A run whose robot this hmpo builds differently is refused, naming the trace.
+    stale = synthetic_trace(robot_name="panda")
+    stale.robot_description_hash = "0" * 64
+    write_task_trace(tmp_path, stale)
+    assert view_cli.main(["--plan-eval", str(tmp_path), "--task", "3", "--out", str(rrd)]) == 2
+    err = capsys.readouterr().err
+    assert "task_003.npz" in err and "had description 000000000000" in err
 
 
 @needs_rerun

@@ -25,9 +25,9 @@ from matplotlib.colors import to_rgb
 
 from hmpo.closedloop.configs import BY_NAME
 from hmpo.closedloop.report import config_colour
-from hmpo.closedloop.trace import TaskTrace, read_task_trace
+from hmpo.closedloop.trace import TaskTrace, read_task_trace, trace_path
 from hmpo.planner.human import HumanPrediction
-from hmpo.robot import load_fetch
+from hmpo.robot import RobotModel, load_robot
 
 from .scene import RobotMeshes, send_scalars, set_time, skeleton_3d, time_indexes
 
@@ -38,6 +38,26 @@ class EpisodeView:
 
     task: int
     configs: tuple[str, ...]
+
+
+def trace_robot(trace: TaskTrace, path: str | os.PathLike) -> RobotModel:
+    """The robot the trace's run planned with, rebuilt by this hmpo; a ValueError naming the
+    trace file when it cannot be (another description, joint vectors of another length)."""
+    robot = load_robot(trace.robot_spec)
+    recorded = trace.robot_description_hash
+    if recorded is not None and robot.description_hash != recorded:
+        raise ValueError(
+            f"{path}: the run's robot {trace.robot_spec!r} had description {recorded[:12]}, "
+            f"this hmpo's is {robot.description_hash[:12]}"
+        )
+    for name, episode in trace.episodes.items():
+        if episode.q.shape[1] != robot.n_dof:
+            unrecorded = " (the trace names no robot: rerun hmpo plan-eval)" if not recorded else ""
+            raise ValueError(
+                f"{path}: {name}'s joint vectors have {episode.q.shape[1]} values, the robot "
+                f"{trace.robot_spec!r} {robot.n_dof}{unrecorded}"
+            )
+    return robot
 
 
 def record_episodes(
@@ -51,7 +71,7 @@ def record_episodes(
             f"{plan_eval_dir}: task {task} has no episode of {', '.join(missing)}; it has "
             f"{', '.join(trace.episodes)}"
         )
-    robot = load_fetch()
+    robot = trace_robot(trace, trace_path(plan_eval_dir, task))
     _log_scene(rr, rec, trace)
     order = list(trace.episodes)
     for name in configs:
