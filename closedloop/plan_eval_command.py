@@ -6,6 +6,7 @@ import argparse
 
 from hmpo.closedloop.configs import BY_NAME
 from hmpo.command import add_set_option
+from hmpo.planner.scenes import GOAL_KINDS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,6 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="hmpo eval's results.json on the same manifests and config: reuse the tuned "
         "baselines it chose (entries that do not match are tuned here)",
     )  # fmt: skip
+    p.add_argument(
+        "--goals", default="furniture", choices=GOAL_KINDS,
+        help="where each task's reach goes: between the tables and the shelf (furniture), or "
+        "into the camera's line of sight to the person (view)",
+    )  # fmt: skip
     add_set_option(p, "predictor config override, e.g. train.epochs=2")
     return p
 
@@ -67,5 +73,6 @@ def main(argv: list[str] | None = None) -> int:
         overrides=dict(args.set),
         workers=args.workers,
         tuned_from=args.tuned_from,
+        goals=args.goals,
     )
     return 0

@@ -208,6 +208,7 @@ def plan_eval(
     workers: int = 1,
     tuned_from: str | os.PathLike | None = None,
     share_perception: bool = True,
+    goals: str = "furniture",
 ) -> dict:
     """Run the comparison and write ``out``/results.json, table.md, the figures and each
     task's episode trace (``out``/episodes/, :mod:`hmpo.closedloop.trace`).
@@ -239,7 +240,7 @@ def plan_eval(
     start = time.perf_counter()
     tasks = make_tasks(
         dataset, model, n_tasks, seed, tuple(folds or config.eval.folds), candidates,
-        workers=workers,
+        workers=workers, goals=goals,
     )  # fmt: skip
     tasks_s = time.perf_counter() - start
     log(f"plan-eval: {len(tasks)} tasks on {dataset_name(source)} ({tasks_s:.1f} s)")
@@ -277,6 +278,7 @@ def plan_eval(
         "seed": int(seed),
         "n_tasks": len(tasks),
         "candidates": int(candidates),
+        "goals": goals,
         "horizons_s": list(config.data.horizons),
         "tasks": [_task_summary(t) for t in tasks],
         "configs": {c.name: summarize(c, episodes[c.name], curves[c.name]) for c in loop_configs},

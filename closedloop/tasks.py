@@ -107,6 +107,7 @@ def make_tasks(
     candidates: int = 8,
     max_human_s: float = 12.0,
     workers: int = 1,
+    goals: str = "furniture",
 ) -> list[Task]:
     """``n_tasks`` tasks on sequences of ``folds`` (default: all), cycling over sequences;
     the candidates built in ``workers`` forked processes when > 1 (the same tasks)."""
@@ -141,6 +142,7 @@ def make_tasks(
     _CANDIDATES.update(
         dataset=dataset, model=model, seq_folds=seq_folds, seed=seed,
         bones=dataset.joint_set.bones, history_s=history_s, max_human_s=max_human_s,
+        goals=goals,
     )  # fmt: skip
     try:
         built = list(forked_imap(_draw_candidate, draws, workers))
@@ -170,11 +172,11 @@ def _draw_candidate(draw: tuple[int, int, int, float]) -> Task | None:
     g = _CANDIDATES
     return _candidate(
         g["dataset"], g["model"], s, g["seq_folds"][s], k, c, t0, g["seed"], g["bones"],
-        g["history_s"], g["max_human_s"],
+        g["history_s"], g["max_human_s"], g["goals"],
     )  # fmt: skip
 
 
-def _candidate(dataset, model, s, fold, k, c, t0, seed, bones, history_s, max_human_s):
+def _candidate(dataset, model, s, fold, k, c, t0, seed, bones, history_s, max_human_s, goals):
     ix = dataset.index
     start, stop = int(ix.sequence_start[s]), int(ix.sequence_stop[s])
     ts = ix.timestamp[start:stop]
@@ -189,7 +191,7 @@ def _candidate(dataset, model, s, fold, k, c, t0, seed, bones, history_s, max_hu
     try:
         scene = make_scene(
             seed, 1000 * k + c, model, filled, ix.timestamp[frames], bones, frame="camera",
-            placement="recorded",
+            placement="recorded", goals=goals,
         )  # fmt: skip
     except RuntimeError:
         return None

@@ -102,6 +102,13 @@ class SceneParams:
     # it; the task stream could not even hold the arm still there.
     start_clearance: float | None = None
     start_clear_s: float = 1.0
+    # With goals="view": the goal lies on the camera's ray to the person's body at a time drawn
+    # from ``view_time`` (s into the task), at least ``view_camera_gap`` from the camera and
+    # ``view_person_gap`` short of the person, within ``view_reach`` of the reach bound.
+    view_time: tuple[float, float] = (1.0, 3.0)
+    view_camera_gap: float = 0.4
+    view_person_gap: float = 0.45
+    view_reach: float = 0.85
 
     @classmethod
     def for_robot(cls, robot) -> SceneParams:
@@ -236,6 +243,10 @@ def collision_free_ik(
     return None
 
 
+# What a scene's reach goes to: between the furniture, or into the camera's view of the person.
+GOAL_KINDS = ("furniture", "view")
+
+
 def make_scene(
     seed: int,
     index: int,
@@ -246,6 +257,7 @@ def make_scene(
     frame: str = "base",
     placement: str = "near_path",
     params: SceneParams | None = None,
+    goals: str = "furniture",
 ) -> Scene:
     """Scene ``index`` of the family ``seed`` with the given human sequence (T, J, 3).
 
@@ -253,9 +265,16 @@ def make_scene(
     camera optical frame, as datasets store it) coordinates; for ``"camera"`` the torso and
     head tilt are ``params.camera_torso`` / ``camera_tilt`` (the dataset camera's pose)
     instead of random draws (for joints of those names the robot has). ``params`` defaults to
-    :meth:`SceneParams.for_robot`. Raises RuntimeError if no valid
-    scene is found within ``params.max_tries`` draws (never seen with the defaults).
+    :meth:`SceneParams.for_robot`. ``goals`` ``"furniture"`` reaches between the tables and
+    the shelf; ``"view"`` (with ``placement="recorded"``) starts above the table and ends on
+    the camera's line of sight to the person (:func:`_view_goal`), the paper's case of an arm
+    that hides the person it works beside. Raises RuntimeError if no valid scene is found
+    within ``params.max_tries`` draws (never seen with the defaults).
     """
+    if goals not in GOAL_KINDS:
+        raise ValueError(f"goals must be one of {GOAL_KINDS}, not {goals!r}")
+    if goals == "view" and placement != "recorded":
+        raise ValueError("goals='view' aims at the recorded person: needs placement='recorded'")
     robot = model.robot
     p = params or SceneParams.for_robot(robot)
     rng = np.random.default_rng([int(seed), int(index)])
@@ -318,6 +337,10 @@ def make_scene(
                 [-h[0] - rng.uniform(0.12, 0.22), rng.uniform(-0.5, 0.5) * h[1], 0.0]
             )
             goal_xyz = np.array([c[0] + face[0], c[1] + face[1], rng.uniform(*p.shelf_goal_height)])
+        if goals == "view":
+            goal_xyz = _view_goal(rng, model, ref, skeleton, timestamps, frame, p)
+            if goal_xyz is None:
+                continue
         centre = np.asarray(p.reach_center_xy, dtype=np.float64)
         if (
             np.linalg.norm(start_xyz[:2] - centre) > p.max_task_xy
@@ -365,6 +388,42 @@ def make_scene(
             obstacle_names=tuple(labels), human=human, camera_pose=cam,
         )  # fmt: skip
     raise RuntimeError(f"no valid scene for seed {seed} index {index}")
+
+
+def _view_goal(rng, model, ref, skeleton, timestamps, frame, p: SceneParams):
+    """A gripper goal on the camera's ray to the person's body (the mean of the joints the
+    recording has) at a time drawn from ``p.view_time``, between ``p.view_camera_gap`` from
+    the camera and ``p.view_person_gap`` short of the person, and inside ``p.view_reach`` of
+    the chain's reach about its pivot; None when that stretch of the ray is out of reach."""
+    robot = model.robot
+    cam = robot.camera_pose(ref[None])[0]
+    ts = np.asarray(timestamps, dtype=np.float64) - float(timestamps[0])
+    t = rng.uniform(*p.view_time)
+    joints = np.asarray(skeleton, dtype=np.float64)[
+        int(np.clip(np.searchsorted(ts, t), 0, len(ts) - 1))
+    ]
+    body = np.nanmean(joints, axis=0)
+    if frame == "camera":
+        body = cam[:3, :3] @ body + cam[:3, 3]
+    origin = cam[:3, 3]
+    ray = body - origin
+    length = float(np.linalg.norm(ray))
+    reach = robot.arm_reach()
+    if reach is None or not np.isfinite(length):
+        return None
+    pivot = robot.link_pose(ref, reach[0])[0, :3, 3]
+    # Points origin + s * ray within the reach sphere: |origin - pivot + s ray|^2 <= r^2.
+    r = p.view_reach * reach[1]
+    d = origin - pivot
+    a, b, c = ray @ ray, 2.0 * d @ ray, d @ d - r * r
+    disc = b * b - 4.0 * a * c
+    if disc <= 0.0:
+        return None
+    lo = max((-b - np.sqrt(disc)) / (2.0 * a), p.view_camera_gap / length)
+    hi = min((-b + np.sqrt(disc)) / (2.0 * a), 1.0 - p.view_person_gap / length)
+    if lo >= hi:
+        return None
+    return origin + rng.uniform(lo, hi) * ray
 
 
 def ends_clear(model, ref, q_start, q_goal, duration, human: HumanMotion, clearance) -> bool:

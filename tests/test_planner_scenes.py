@@ -70,6 +70,39 @@ def test_camera_frame_skeletons_map_through_the_head_camera(model, walker):
     assert (in_camera[..., 2] > 0).mean() > 0.9
 
 
+def test_view_goals_lie_on_the_cameras_line_of_sight_to_the_person(model, walker):
+    from hmpo.planner.scenes import SceneParams, make_scene
+    from hmpo.planner.simulate import gripper_position
+
+    joints, ts = walker
+    p = SceneParams()
+    for index in range(3):
+        scene = make_scene(0, index, model, joints, ts, placement="recorded", goals="view")
+        cam = scene.camera_pose[:3, 3]
+        goal = scene.goal_xyz
+        assert gripper_position(model, scene.reference, scene.q_goal)[0] == pytest.approx(
+            goal, abs=1e-3
+        )
+        # On the ray from the camera to the body at some instant of the drawn window, past
+        # the camera gap and short of the person.
+        window = (ts - ts[0] >= p.view_time[0] - 0.2) & (ts - ts[0] <= p.view_time[1] + 0.2)
+        bodies = scene.human.joints[window].mean(axis=1)
+        rays = bodies - cam
+        along = ((goal - cam) @ rays.T) / np.linalg.norm(rays, axis=1)
+        off = np.linalg.norm(np.cross(goal - cam, rays), axis=1) / np.linalg.norm(rays, axis=1)
+        k = int(np.argmin(off))
+        assert off[k] < 1e-6
+        assert p.view_camera_gap - 1e-9 <= along[k] <= np.linalg.norm(rays[k]) - p.view_person_gap
+    # A furniture scene of the same seed and index reaches elsewhere; view goals need the
+    # recorded person.
+    furniture = make_scene(0, 2, model, joints, ts, placement="recorded")
+    assert not np.allclose(furniture.goal_xyz, scene.goal_xyz)
+    with pytest.raises(ValueError, match="needs placement='recorded'"):
+        make_scene(0, 0, model, joints, ts, goals="view")
+    with pytest.raises(ValueError, match="goals must be one of"):
+        make_scene(0, 0, model, joints, ts, placement="recorded", goals="table")
+
+
 def test_dense_check_catches_a_thin_wall_between_coarse_samples(model):
     from hmpo.planner.checks import check_trajectory
 

@@ -220,14 +220,16 @@ def test_the_closed_loop_plans_renders_and_reports_with_the_products_robot(produ
 
     name, out = product
     plan = tmp_path / "plan_eval"
+    goals = "view" if name == "panda" else "furniture"  # both task families, one per robot
     args = [
         "--manifests", str(out), "--config", "tiny", "--set", "eval.folds=[0]", "--tasks", "1",
         "--candidates", "2", "--configs", "baseline,hmpo", "--out", str(plan),
         "--train-root", str(tmp_path / "train"), "--cache-dir", str(tmp_path / "cache"),
+        "--goals", goals,
     ]  # fmt: skip
     assert main(args) == 0
     results = json.loads((plan / "results.json").read_text())
-    assert results["configs"]["hmpo"]["episodes"] == 1
+    assert results["configs"]["hmpo"]["episodes"] == 1 and results["goals"] == goals
     trace = read_task_trace(plan, results["tasks"][0]["task"])
     assert trace.episodes["hmpo"].q.shape[1] == load_robot(name).n_dof
     assert (trace.robot_spec, trace.robot_description_hash) == (
