@@ -409,7 +409,7 @@ def _view_goal(rng, model, ref, skeleton, timestamps, frame, p: SceneParams):
     ray = body - origin
     length = float(np.linalg.norm(ray))
     reach = robot.arm_reach()
-    if reach is None or not np.isfinite(length):
+    if reach is None or not np.isfinite(length) or length <= p.view_camera_gap:
         return None
     pivot = robot.link_pose(ref, reach[0])[0, :3, 3]
     # Points origin + s * ray within the reach sphere: |origin - pivot + s ray|^2 <= r^2.
