@@ -32,12 +32,18 @@ class CachedBatches:
         batch_size: int,
         sampler: DistributedSampler | None = None,
         twins: np.ndarray | None = None,
+        restore_targets: np.ndarray | None = None,
     ) -> None:
         self.store, self.idx, self.channels = store, np.asarray(idx), tuple(channels)
         self.batch_size, self.sampler = int(batch_size), sampler
-        # (len(store),) :func:`hmpo.models.data.twin_samples`: each batch then says
-        # where its samples' robot-free twins are (``twin_position``, -1: none).
-        self.twins = twins
+        # (len(store),) store positions per sample, each batch then holds its samples' own:
+        # ``twin_position`` (:func:`hmpo.models.data.twin_samples`, -1: none) and
+        # ``restore_position`` (:func:`hmpo.models.data.restore_targets`).
+        self.positions = {
+            k: v
+            for k, v in (("twin_position", twins), ("restore_position", restore_targets))
+            if v is not None
+        }
 
     def __len__(self) -> int:
         n = len(self.sampler) if self.sampler is not None else len(self.idx)
@@ -50,8 +56,8 @@ class CachedBatches:
         for s in range(0, len(order), self.batch_size):
             idx = self.idx[order[s : s + self.batch_size]]
             batch = self.store.batch(idx, self.channels)
-            if self.twins is not None:
-                batch["twin_position"] = torch.from_numpy(self.twins[idx])
+            for key, positions in self.positions.items():
+                batch[key] = torch.from_numpy(positions[idx])
             yield batch
 
 

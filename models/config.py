@@ -97,6 +97,16 @@ class NetworkConfig:
     # joint, the image pose where it never did). Off: on the demo it helped at 0.5 s and cost
     # HMPO at 1-1.5 s (models/README.md).
     blend_hidden_joints: bool = False
+    # Variants with colour or depth pass those features through a learned residual map from
+    # all of the frame's image features (HMPONet.restore); with cached features the map is
+    # trained towards the features of the same frame without the robot (the robot-free twin;
+    # ``loss.restored_features``). What the arm covers, seen in the occlusion channels, can
+    # then be discounted before the LSTM. Off by default (models/README.md).
+    restore_features: bool = False
+    # Who reads the occlusion channels' features: "network" (the FC layer, the image pose and
+    # the restoration map: the paper's input) or "restorer" (only the restoration map, which
+    # uses them to see what the arm covers; needs ``restore_features``).
+    occlusion_features: str = "network"
 
 
 @dataclass
@@ -115,6 +125,10 @@ class LossConfig:
     # The joint loss of occluded frames (augmented, a joint hidden in the current frame; the
     # evaluation's occluded frames) weighted this much against the others (1: the paper's).
     occluded_weight: float = 1.0
+    # With ``network.restore_features``: the mean squared error of the restored colour and
+    # depth features (standardised) against those of the robot-free twin (an original sample:
+    # itself), per history frame.
+    restored_features: float = 1.0
 
 
 @dataclass

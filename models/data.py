@@ -140,3 +140,10 @@ def twin_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
     original = np.full(int(frames.max()) + 1 if len(frames) else 0, -1, dtype=np.int64)
     original[frames[~augmented]] = np.flatnonzero(~augmented)
     return np.where(augmented, original[frames], -1)
+
+
+def restore_targets(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
+    """(N,) the sample whose features an augmented sample's restored features should match:
+    its robot-free twin (:func:`twin_samples`; -1 without one); an original sample itself."""
+    twins = twin_samples(frames, augmented)
+    return np.where(np.asarray(augmented, dtype=bool), twins, np.arange(len(twins)))

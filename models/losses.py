@@ -54,6 +54,16 @@ def twin_consistency_loss(
     return (dist * valid).sum() / valid.sum().clamp(min=1)
 
 
+def restored_features_loss(
+    restored: torch.Tensor, target: torch.Tensor, valid: torch.Tensor
+) -> torch.Tensor:
+    """Mean squared error per feature between ``restored`` (B, H, R, F) standardised
+    features and ``target``, those of the same frames without the robot (no gradient), over
+    the ``valid`` (B, H) history frames."""
+    err = (restored - target.detach()).pow(2).mean(-1).mean(-1)
+    return (err * valid).sum() / valid.sum().clamp(min=1)
+
+
 def current_pose_loss(current: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     skel = batch["skeleton"][:, -1].to(current)
     measured = observed_mask(

@@ -38,6 +38,13 @@ the camera ray of the crop (``crop_window`` is in normalised camera coordinates)
 training adds the features' reading of the pose (the current frame's tracked skeleton
 supervises it, ``loss.current_pose``; the network never sees it). The same pull towards the
 mean future pose applies.
+
+With ``network.restore_features`` (the ``demo`` config) the colour and depth features of
+every history frame are first moved by a residual map of all of that frame's image features
+(:meth:`HMPONet.restore`, zero at initialisation), which training pulls towards the features
+of the same frame without the robot (``loss.restored_features``): the occlusion channels show
+the map where the arm is. With ``network.occlusion_features = "restorer"`` only the map reads
+the occlusion channels; the FC layer and the image pose read the restored colour and depth.
 """
 
 from __future__ import annotations
@@ -73,6 +80,9 @@ _VELOCITY_SCALE = 20.0
 # a few hundred steps.
 _BLEND_SLOTS = 8
 _BLEND_SCALE = 5.0
+# The channels the robot is drawn into, whose features the restoration map corrects (the
+# occlusion channels show the robot alone: nothing to see through there).
+RESTORED_CHANNELS = ("colour", "depth")
 # The image pose's crop inputs: the window's centre ray (2), its side and 1 / side (depth ~
 # person size / side).
 _CROP_INPUTS = 4
@@ -160,8 +170,30 @@ class HMPONet(nn.Module):
             )
         self.skeleton_encoding = network.skeleton_input
         skeleton_dim = 3 * n_joints + (n_joints + 3 if self.skeleton_encoding == "relative" else 0)
+        self.restored_channels = (
+            tuple(c for c in self.encoders if c in RESTORED_CHANNELS)
+            if network.restore_features
+            else ()
+        )
+        if network.occlusion_features not in ("network", "restorer"):
+            raise ValueError(
+                "network.occlusion_features must be 'network' or 'restorer', "
+                f"not {network.occlusion_features!r}"
+            )
+        if network.occlusion_features == "restorer" and not self.restored_channels:
+            raise ValueError(
+                "network.occlusion_features = 'restorer' needs network.restore_features"
+            )
+        # The channels whose features the FC layer and the image pose read (after the
+        # restoration map, which reads them all).
+        self.read_channels = tuple(
+            c
+            for c in self.encoders
+            if network.occlusion_features == "network" or not c.startswith("occlusion_")
+        )
+        n_read = n_feat * len(self.read_channels)
         in_dim = (
-            n_feat * len(self.encoders)
+            n_read
             + (skeleton_dim if variant.uses_skeleton else 0)
             + (3 if self.uses_crop_window else 0)
         )
@@ -174,13 +206,20 @@ class HMPONet(nn.Module):
         # depth (m), and a zero-initialised linear reading of the current frame.
         self.register_buffer("crop_pose", torch.zeros(n_joints, 3))
         self.pose_head = (
-            nn.Linear(n_feat * len(self.encoders) + _CROP_INPUTS, 3 * n_joints)
-            if self.uses_image_pose
-            else None
+            nn.Linear(n_read + _CROP_INPUTS, 3 * n_joints) if self.uses_image_pose else None
         )
         if self.pose_head is not None:
             nn.init.zeros_(self.pose_head.weight)
             nn.init.zeros_(self.pose_head.bias)
+        self.restorer = None
+        if self.restored_channels:
+            last = nn.Linear(network.fc, n_feat * len(self.restored_channels))
+            # Zero at initialisation: the untrained map passes the features through.
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
+            self.restorer = nn.Sequential(
+                nn.Linear(n_feat * len(self.encoders), network.fc), nn.ReLU(inplace=True), last
+            )
         self.fc = nn.Sequential(
             nn.Linear(in_dim, network.fc), nn.ReLU(inplace=True), nn.Dropout(network.dropout)
         )
@@ -241,6 +280,20 @@ class HMPONet(nn.Module):
             cached = batch.get(f"features_{c}")
             out[c] = cached.float() if cached is not None else enc(batch[c])
         return out
+
+    def restore(self, parts: list[torch.Tensor]) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """The standardised ``parts`` (one (B, H, F) per encoder) with the colour and depth
+        features moved by the restoration map of all of the frame's features, and those
+        restored features (B, H, R, F) in :attr:`restored_channels` order."""
+        b, h, f = parts[0].shape
+        delta = self.restorer(torch.cat(parts, dim=-1)).view(b, h, -1, f)
+        names = list(self.encoders)
+        out = list(parts)
+        for r, c in enumerate(self.restored_channels):
+            i = names.index(c)
+            out[i] = parts[i] + delta[:, :, r]
+        restored = torch.stack([out[names.index(c)] for c in self.restored_channels], dim=2)
+        return out, restored
 
     def image_pose(self, parts: list[torch.Tensor], window: torch.Tensor) -> torch.Tensor:
         """(B, J, 3) current pose read off the current frame's standardised features
@@ -339,6 +392,11 @@ class HMPONet(nn.Module):
             (feats[c] - self.feature_mean[i]) / self.feature_std[i]
             for i, c in enumerate(self.encoders)
         ]
+        extra = {}
+        if self.restorer is not None:
+            parts, extra["restored_features"] = self.restore(parts)
+        names = list(self.encoders)
+        parts = [parts[names.index(c)] for c in self.read_channels]
         image = (
             self.image_pose(parts, batch["crop_window"].float()[:, -1])
             if self.uses_image_pose
@@ -358,7 +416,7 @@ class HMPONet(nn.Module):
         b = state.shape[0]
         offsets = self.joint_head(state).view(b, self.n_horizons, self.n_joints, 3)
         occlusion_logits = self.occlusion_head(state)
-        out = {} if image is None else {"current_joints": image}
+        out = extra if image is None else {**extra, "current_joints": image}
         return {
             **out,
             "action_logits": self.action_head(state),

@@ -52,6 +52,7 @@ from hmpo.models.data import (
     SYNTHETIC_PREFIX,
     dataset_name,
     make_dataset,
+    restore_targets,
     source_digest,
     twin_samples,
 )
@@ -67,9 +68,14 @@ from hmpo.models.loading import default_out, load_model_state, model_state
 # Re-exported for code written when it lived here; the project imports it from
 # hmpo.models.loading, which does not import the trainer.
 from hmpo.models.loading import load_trained as load_trained
-from hmpo.models.losses import hmpo_loss, joint_valid_mask, twin_consistency_loss
+from hmpo.models.losses import (
+    hmpo_loss,
+    joint_valid_mask,
+    restored_features_loss,
+    twin_consistency_loss,
+)
 from hmpo.models.metrics import error_distance
-from hmpo.models.network import HMPONet
+from hmpo.models.network import RESTORED_CHANNELS, HMPONet
 from hmpo.models.variants import get_variant
 
 
@@ -96,14 +102,24 @@ def _world() -> tuple[int, int]:
 INPUT_FORMAT = 3
 
 
+# Options added after runs existed, as (section, key, default).
+_ADDED_AT_DEFAULT = (
+    ("loss", "occluded_weight", 1.0),
+    ("network", "restore_features", False),
+    ("network", "occlusion_features", "network"),
+    ("loss", "restored_features", 1.0),
+)
+
+
 def run_identity(config: Config, source: str, variant: str, fold: int) -> dict:
     """What a checkpoint must match to be resumed."""
     d = config.to_dict()
     d["train"].pop("threads", None)  # speed only: a run may resume with other threads
     d["train"].pop("validate_every", None)  # what is logged, not what is learnt
-    if d["loss"].get("occluded_weight") == 1.0:
+    for section, key, default in _ADDED_AT_DEFAULT:
         # Added later: at its default a run keeps the identity it had before the option.
-        d["loss"].pop("occluded_weight")
+        if d[section].get(key) == default:
+            d[section].pop(key)
     d["data"].pop("num_workers", None)
     parts = {k: d[k] for k in ("data", "backbone", "network", "loss", "train")}
     blob = json.dumps({**parts, "input_format": INPUT_FORMAT}, sort_keys=True)
@@ -134,24 +150,45 @@ class _Data:
                 dist.barrier()
             if rank != 0:
                 store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
-        self.twins = None
-        if config.loss.twin_consistency and not self.cached:
+        self.twins = self.restore_targets = None
+        restoring = config.network.restore_features and any(
+            c in RESTORED_CHANNELS for c in channels
+        )
+        needs_twins = [
+            name
+            for name, on in (
+                ("loss.twin_consistency", config.loss.twin_consistency),
+                ("network.restore_features", restoring and config.loss.restored_features),
+            )
+            if on
+        ]
+        if needs_twins and not self.cached:
             raise ValueError(
-                "loss.twin_consistency needs cached features (a frozen backbone with "
+                f"{needs_twins[0]} needs cached features (a frozen backbone with "
                 "backbone.cache_features = true): the twins are looked up in the feature store"
+                + (
+                    " (or loss.restored_features = 0)"
+                    if needs_twins[0].startswith("network")
+                    else ""
+                )
             )
         if self.cached:
             self.n_joints, self.classes = store.n_joints, store.classes
             self.store, self.channels = store, channels
-            if config.loss.twin_consistency:
+            if needs_twins:
                 frames = sample_frames(source, store)
                 if frames is None:
-                    raise ValueError(f"loss.twin_consistency: {source} has no frames to pair")
-                self.twins = twin_samples(frames, store.meta["augmented"].numpy())
+                    raise ValueError(f"{needs_twins[0]}: {source} has no frames to pair")
+                augmented = store.meta["augmented"].numpy()
+                if config.loss.twin_consistency:
+                    self.twins = twin_samples(frames, augmented)
+                if "network.restore_features" in needs_twins:
+                    self.restore_targets = restore_targets(frames, augmented)
             train_idx, val_idx = store.indices("train", fold), store.indices("val", fold)
             self.n_train = len(train_idx)
             self.sampler = make_sampler(len(train_idx), config.train.seed, True, rank, world)
-            self.train = CachedBatches(store, train_idx, channels, bs, self.sampler, self.twins)
+            self.train = CachedBatches(store, train_idx, channels, bs, self.sampler, self.twins,
+                                       self.restore_targets)  # fmt: skip
             self.val = CachedBatches(store, val_idx, channels, config.eval.batch_size)
             self.prior_batches = CachedBatches(store, train_idx, (), 512)
             self.norm_batches = CachedBatches(store, train_idx, channels, 512)
@@ -183,6 +220,27 @@ class _Data:
             teacher = model(to_device(twins, device))["joints"]
         valid = joint_valid_mask(batch)[rows]
         return twin_consistency_loss(out["joints"][rows], teacher, valid)
+
+    def restore_term(self, model: HMPONet, out: dict, batch: dict, device) -> torch.Tensor:
+        """:func:`restored_features_loss` of the batch's samples with a restore target, against
+        the target's cached features standardised as the model standardises its own."""
+        restored = out["restored_features"]
+        rows = torch.nonzero(batch["restore_position"] >= 0).squeeze(1)
+        if len(rows) == 0:
+            return restored.sum() * 0.0
+        channels = model.restored_channels
+        targets = self.store.batch(batch["restore_position"][rows].cpu().numpy(), channels)
+        names = list(model.encoders)
+        target = torch.stack(
+            [
+                (targets[f"features_{c}"].to(device).float() - model.feature_mean[names.index(c)])
+                / model.feature_std[names.index(c)]
+                for c in channels
+            ],
+            dim=2,
+        )
+        valid = (~batch["history_pad"].bool())[rows].to(restored)
+        return restored_features_loss(restored[rows], target, valid)
 
 
 def validate(model: HMPONet, batches, device, config: Config) -> dict[str, float]:
@@ -321,6 +379,9 @@ def train_run(
             loss, _ = hmpo_loss(out_, batch, config.loss)
             if data.twins is not None:
                 loss = loss + config.loss.twin_consistency * data.twin_term(model, out_, batch, dev)
+            if data.restore_targets is not None:
+                weight = config.loss.restored_features
+                loss = loss + weight * data.restore_term(model, out_, batch, dev)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.train.grad_clip:
@@ -385,12 +446,12 @@ def _summary(history: list[dict], data: _Data, rss: float) -> dict:
 
 
 def _what_changed(old: dict, new: dict) -> str | None:
-    """``"source"`` or ``"config"`` when a run of the same variant and fold differs only in
-    that (its data or its config changed since); None otherwise."""
+    """``"source"`` when a run of the same variant and fold was trained on other data (its
+    config may differ too), ``"config"`` when only its config differs; None otherwise."""
     if any(old.get(k) != new.get(k) for k in ("variant", "fold")):
         return None
-    for key, other in (("source", "config"), ("config", "source")):
-        if old.get(key) != new.get(key) and old.get(other) == new.get(other):
+    for key in ("source", "config"):
+        if old.get(key) != new.get(key):
             return key
     return None
 

@@ -181,6 +181,82 @@ def test_twin_consistency_pairs_each_augmented_sample_with_its_frames_original(m
                   log=_quiet)  # fmt: skip
 
 
+def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(
+    manifests, tmp_path
+):
+    import numpy as np
+
+    from hmpo.models.batches import CachedBatches, fit_feature_norm
+    from hmpo.models.data import restore_targets
+    from hmpo.models.factory import build_model
+    from hmpo.models.features import sample_frames
+    from hmpo.models.loading import load_trained
+    from hmpo.models.losses import restored_features_loss
+
+    config = load_config("tiny", {"train.epochs": 3, "network.restore_features": True})
+    channels = ("colour", "depth", "occlusion_colour", "occlusion_depth")
+    encoders = {c: build_encoder(config, c) for c in channels}
+    store = SampleStore.load_or_build(manifests, config, encoders, tmp_path / "cache", "cpu",
+                                      _quiet)  # fmt: skip
+    frames = sample_frames(manifests, store)
+    augmented = store.meta["augmented"].numpy()
+    targets = restore_targets(frames, augmented)
+    originals = np.flatnonzero(~augmented)
+    assert np.array_equal(targets[originals], originals)  # an original sample: itself
+    assert not augmented[targets[augmented]].any()  # an augmented one: its frame's original
+    assert np.array_equal(frames[targets[augmented]], frames[augmented])
+
+    # Untrained, the map passes the features through.
+    model = build_model(config, "hmpo", store.n_joints, len(store.classes))
+    batch = next(iter(CachedBatches(store, np.arange(8), channels, 8)))
+    fit_feature_norm(model, [batch], torch.device("cpu"))
+    with torch.no_grad():
+        out = model(batch)
+    names = list(model.encoders)
+    assert model.restored_channels == ("colour", "depth")
+    for r, c in enumerate(model.restored_channels):
+        i = names.index(c)
+        expected = (batch[f"features_{c}"].float() - model.feature_mean[i]) / model.feature_std[i]
+        torch.testing.assert_close(out["restored_features"][:, :, r], expected)
+
+    # Trained, the restored features of augmented frames are closer to their twins' than the
+    # robot's features were (the untrained map's), on the training samples.
+    run = tmp_path / "restore"
+    train_run(manifests, config, "hmpo", 0, run, "cpu", tmp_path / "cache", log=_quiet)
+    trained = load_trained(run, config, "hmpo")
+    rows = store.indices("train", 0)
+    rows = rows[augmented[rows]][:64]
+    aug = CachedBatches(store, rows, channels, len(rows))
+    twin = next(iter(CachedBatches(store, targets[rows], channels, len(rows))))
+    with torch.no_grad():
+        restored = trained(next(iter(aug)))["restored_features"]
+    target = torch.stack(
+        [
+            (twin[f"features_{c}"].float() - trained.feature_mean[names.index(c)])
+            / trained.feature_std[names.index(c)]
+            for c in trained.restored_channels
+        ],
+        dim=2,
+    )
+    raw = next(iter(aug))
+    before = torch.stack(
+        [
+            (raw[f"features_{c}"].float() - trained.feature_mean[names.index(c)])
+            / trained.feature_std[names.index(c)]
+            for c in trained.restored_channels
+        ],
+        dim=2,
+    )
+    valid = (~raw["history_pad"].bool()).float()
+    assert restored_features_loss(restored, target, valid) < restored_features_loss(
+        before, target, valid
+    )
+    trainable = load_config("tiny", {"network.restore_features": True, "backbone.trainable": True})
+    with pytest.raises(ValueError, match="network.restore_features needs cached features"):
+        train_run(manifests, trainable, "hmpo", 0, tmp_path / "t", "cpu", tmp_path / "c",
+                  log=_quiet)  # fmt: skip
+
+
 def test_the_twin_swap_takes_exactly_one_input_from_the_robot_free_sample(manifests, tmp_path):
     import numpy as np
 

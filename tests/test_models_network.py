@@ -351,3 +351,36 @@ def test_the_occluded_weight_counts_occluded_frames_that_many_times():
     # Hidden in an original (robot-free) frame is no occlusion by the robot: weight 1.
     batch["augmented"] = torch.tensor([False, False])
     assert float(joint_distance_loss(pred, batch, 3.0)) == pytest.approx(2.0)
+
+
+def test_the_occlusion_features_reach_a_restoring_network_only_through_its_restorer():
+    ds, batch = _batch()
+    with pytest.raises(ValueError, match="needs network.restore_features"):
+        build_model(load_config("tiny", {"network.occlusion_features": "restorer"}), "hmpo",
+                    ds.n_joints, len(ds.classes))  # fmt: skip
+    with pytest.raises(ValueError, match="must be 'network' or 'restorer'"):
+        build_model(load_config("tiny", {"network.occlusion_features": "fc"}), "hmpo",
+                    ds.n_joints, len(ds.classes))  # fmt: skip
+    config = load_config(
+        "tiny", {"network.restore_features": True, "network.occlusion_features": "restorer"}
+    )
+    model = build_model(config, "hmpo", ds.n_joints, len(ds.classes)).eval()
+    assert model.read_channels == ("colour", "depth")
+    assert model.restored_channels == ("colour", "depth")
+    other = dict(batch, occlusion_colour=torch.rand_like(batch["occlusion_colour"]),
+                 occlusion_depth=batch["occlusion_depth"] + 1.0)  # fmt: skip
+    keys = ("joints", "occlusion", "action_logits", "restored_features")
+    with torch.no_grad():
+        # The untrained restorer adds nothing: the occlusion images change no output.
+        base, again = model(batch), model(other)
+        for key in keys:
+            torch.testing.assert_close(base[key], again[key], rtol=0, atol=0)
+        for p in [*model.restorer[-1].parameters(), *model.joint_head.parameters()]:
+            p.normal_(0.0, 0.1)
+        base, again = model(batch), model(other)
+    for key in keys:  # a trained one lets them move every output
+        assert not torch.allclose(base[key], again[key]), key
+    # The paper's input: the FC layer reads the occlusion features too.
+    paper = build_model(load_config("tiny", {"network.restore_features": True}), "hmpo",
+                        ds.n_joints, len(ds.classes))  # fmt: skip
+    assert paper.read_channels == tuple(paper.encoders)

@@ -105,6 +105,12 @@ def test_rebuilt_data_retrains_and_keeps_the_old_run(tmp_path):
     kept = out.with_name(f"run.data-{old['identity']['source']}")
     assert load_checkpoint(kept / CHECKPOINT)["identity"] == old["identity"]
     assert load_checkpoint(out / CHECKPOINT)["identity"]["source"] != old["identity"]["source"]
+    # Rebuilt data and a new config at once (a new release): kept as the old data's run.
+    newer = load_checkpoint(out / CHECKPOINT)["identity"]
+    other = load_config("tiny", {"train.epochs": 1, "train.lr": 0.1})
+    train_run("synthetic:40", other, "hmpo", 0, out, "cpu", tmp_path / "cache", log=_quiet)
+    kept = out.with_name(f"run.data-{newer['source']}")
+    assert load_checkpoint(kept / CHECKPOINT)["identity"] == newer
 
 
 def test_a_trained_model_loads_without_importing_the_trainer(tmp_path):
