@@ -181,9 +181,7 @@ def test_twin_consistency_pairs_each_augmented_sample_with_its_frames_original(m
                   log=_quiet)  # fmt: skip
 
 
-def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(
-    manifests, tmp_path
-):
+def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(manifests, tmp_path):
     import numpy as np
 
     from hmpo.models.batches import CachedBatches, fit_feature_norm
