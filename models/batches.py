@@ -32,16 +32,16 @@ class CachedBatches:
         batch_size: int,
         sampler: DistributedSampler | None = None,
         twins: np.ndarray | None = None,
-        restore_targets: np.ndarray | None = None,
+        robot_free_samples: np.ndarray | None = None,
     ) -> None:
         self.store, self.idx, self.channels = store, np.asarray(idx), tuple(channels)
         self.batch_size, self.sampler = int(batch_size), sampler
         # (len(store),) store positions per sample, each batch then holds its samples' own:
         # ``twin_position`` (:func:`hmpo.models.data.twin_samples`, -1: none) and
-        # ``restore_position`` (:func:`hmpo.models.data.restore_targets`).
+        # ``robot_free_position`` (:func:`hmpo.models.data.robot_free_samples`).
         self.positions = {
             k: v
-            for k, v in (("twin_position", twins), ("restore_position", restore_targets))
+            for k, v in (("twin_position", twins), ("robot_free_position", robot_free_samples))
             if v is not None
         }
 

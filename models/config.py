@@ -129,6 +129,10 @@ class LossConfig:
     # depth features (standardised) against those of the robot-free twin (an original sample:
     # itself), per history frame.
     restored_features: float = 1.0
+    # The image pose's loss (``current_pose``) against the current frame of the robot-free
+    # twin, the joints the arm hides included (cached features only), instead of the joints
+    # the augmented frame itself measured.
+    current_pose_twin: bool = False
 
 
 @dataclass

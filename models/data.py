@@ -142,8 +142,9 @@ def twin_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
     return np.where(augmented, original[frames], -1)
 
 
-def restore_targets(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
-    """(N,) the sample whose features an augmented sample's restored features should match:
-    its robot-free twin (:func:`twin_samples`; -1 without one); an original sample itself."""
+def robot_free_samples(frames: np.ndarray, augmented: np.ndarray) -> np.ndarray:
+    """(N,) each sample's robot-free counterpart, what restored features and the twin-read
+    current pose match: an augmented sample's twin (:func:`twin_samples`; -1 without one),
+    an original sample itself."""
     twins = twin_samples(frames, augmented)
     return np.where(np.asarray(augmented, dtype=bool), twins, np.arange(len(twins)))

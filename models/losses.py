@@ -65,10 +65,13 @@ def restored_features_loss(
 
 
 def current_pose_loss(current: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-    skel = batch["skeleton"][:, -1].to(current)
-    measured = observed_mask(
-        batch["skeleton"], batch.get("skeleton_visible"), batch.get("history_pad")
-    )[:, -1]
+    """Mean distance (m) of the image pose to the current frame's measured joints; with
+    ``pose_skeleton`` / ``pose_skeleton_visible`` in the batch (``loss.current_pose_twin``),
+    to those of the robot-free twin's frame instead."""
+    skeleton = batch.get("pose_skeleton", batch["skeleton"])
+    visible = batch.get("pose_skeleton_visible", batch.get("skeleton_visible"))
+    skel = skeleton[:, -1].to(current)
+    measured = observed_mask(skeleton, visible, batch.get("history_pad"))[:, -1]
     dist = ((current - skel).pow(2).sum(-1) + 1e-9).sqrt()
     return (dist * measured).sum() / measured.sum().clamp(min=1)
 

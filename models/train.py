@@ -52,7 +52,7 @@ from hmpo.models.data import (
     SYNTHETIC_PREFIX,
     dataset_name,
     make_dataset,
-    restore_targets,
+    robot_free_samples,
     source_digest,
     twin_samples,
 )
@@ -108,6 +108,7 @@ _ADDED_AT_DEFAULT = (
     ("network", "restore_features", False),
     ("network", "occlusion_features", "network"),
     ("loss", "restored_features", 1.0),
+    ("loss", "current_pose_twin", False),
 )
 
 
@@ -150,7 +151,7 @@ class _Data:
                 dist.barrier()
             if rank != 0:
                 store = SampleStore.load_or_build(source, config, encoders, cache_dir, device, log)
-        self.twins = self.restore_targets = None
+        self.twins = self.robot_free_samples = None
         restoring = config.network.restore_features and any(
             c in RESTORED_CHANNELS for c in channels
         )
@@ -159,6 +160,7 @@ class _Data:
             for name, on in (
                 ("loss.twin_consistency", config.loss.twin_consistency),
                 ("network.restore_features", restoring and config.loss.restored_features),
+                ("loss.current_pose_twin", config.loss.current_pose_twin),
             )
             if on
         ]
@@ -182,13 +184,13 @@ class _Data:
                 augmented = store.meta["augmented"].numpy()
                 if config.loss.twin_consistency:
                     self.twins = twin_samples(frames, augmented)
-                if "network.restore_features" in needs_twins:
-                    self.restore_targets = restore_targets(frames, augmented)
+                if {"network.restore_features", "loss.current_pose_twin"} & set(needs_twins):
+                    self.robot_free_samples = robot_free_samples(frames, augmented)
             train_idx, val_idx = store.indices("train", fold), store.indices("val", fold)
             self.n_train = len(train_idx)
             self.sampler = make_sampler(len(train_idx), config.train.seed, True, rank, world)
             self.train = CachedBatches(store, train_idx, channels, bs, self.sampler, self.twins,
-                                       self.restore_targets)  # fmt: skip
+                                       self.robot_free_samples)  # fmt: skip
             self.val = CachedBatches(store, val_idx, channels, config.eval.batch_size)
             self.prior_batches = CachedBatches(store, train_idx, (), 512)
             self.norm_batches = CachedBatches(store, train_idx, channels, 512)
@@ -221,15 +223,31 @@ class _Data:
         valid = joint_valid_mask(batch)[rows]
         return twin_consistency_loss(out["joints"][rows], teacher, valid)
 
+    def with_twin_pose(self, batch: dict) -> dict:
+        """``batch`` with ``pose_skeleton`` / ``pose_skeleton_visible``: the robot-free
+        counterpart's skeleton where there is one, the sample's own elsewhere."""
+        own = batch["robot_free_position"] < 0
+        positions = torch.where(own, torch.zeros_like(own, dtype=torch.long),
+                                batch["robot_free_position"].long())  # fmt: skip
+        twin = self.store.batch(positions.numpy(), ())
+        keep = own.view(-1, 1, 1)
+        return dict(
+            batch,
+            pose_skeleton=torch.where(keep[..., None], batch["skeleton"], twin["skeleton"]),
+            pose_skeleton_visible=torch.where(
+                keep, batch["skeleton_visible"], twin["skeleton_visible"]
+            ),
+        )
+
     def restore_term(self, model: HMPONet, out: dict, batch: dict, device) -> torch.Tensor:
         """:func:`restored_features_loss` of the batch's samples with a restore target, against
         the target's cached features standardised as the model standardises its own."""
         restored = out["restored_features"]
-        rows = torch.nonzero(batch["restore_position"] >= 0).squeeze(1)
+        rows = torch.nonzero(batch["robot_free_position"] >= 0).squeeze(1)
         if len(rows) == 0:
             return restored.sum() * 0.0
         channels = model.restored_channels
-        targets = self.store.batch(batch["restore_position"][rows].cpu().numpy(), channels)
+        targets = self.store.batch(batch["robot_free_position"][rows].cpu().numpy(), channels)
         names = list(model.encoders)
         target = torch.stack(
             [
@@ -374,12 +392,14 @@ def train_run(
         net.train()
         t0, n_seen, total = time.perf_counter(), 0, 0.0
         for batch in data.train:
+            if config.loss.current_pose_twin:
+                batch = data.with_twin_pose(batch)
             batch = to_device(batch, dev)
             out_ = net(batch)
             loss, _ = hmpo_loss(out_, batch, config.loss)
             if data.twins is not None:
                 loss = loss + config.loss.twin_consistency * data.twin_term(model, out_, batch, dev)
-            if data.restore_targets is not None:
+            if data.robot_free_samples is not None and "restored_features" in out_:
                 weight = config.loss.restored_features
                 loss = loss + weight * data.restore_term(model, out_, batch, dev)
             opt.zero_grad(set_to_none=True)

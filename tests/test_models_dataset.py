@@ -185,7 +185,7 @@ def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(ma
     import numpy as np
 
     from hmpo.models.batches import CachedBatches, fit_feature_norm
-    from hmpo.models.data import restore_targets
+    from hmpo.models.data import robot_free_samples
     from hmpo.models.factory import build_model
     from hmpo.models.features import sample_frames
     from hmpo.models.loading import load_trained
@@ -198,7 +198,7 @@ def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(ma
                                       _quiet)  # fmt: skip
     frames = sample_frames(manifests, store)
     augmented = store.meta["augmented"].numpy()
-    targets = restore_targets(frames, augmented)
+    targets = robot_free_samples(frames, augmented)
     originals = np.flatnonzero(~augmented)
     assert np.array_equal(targets[originals], originals)  # an original sample: itself
     assert not augmented[targets[augmented]].any()  # an augmented one: its frame's original
@@ -253,6 +253,41 @@ def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(ma
     with pytest.raises(ValueError, match="network.restore_features needs cached features"):
         train_run(manifests, trainable, "hmpo", 0, tmp_path / "t", "cpu", tmp_path / "c",
                   log=_quiet)  # fmt: skip
+
+
+def test_the_twin_read_current_pose_supervises_the_joints_the_arm_hides(manifests, tmp_path):
+    import numpy as np
+
+    from hmpo.models.losses import current_pose_loss
+    from hmpo.models.train import _Data
+    from hmpo.models.variants import get_variant
+
+    config = load_config("tiny", {"train.epochs": 1, "loss.current_pose_twin": True})
+    data = _Data(config, manifests, get_variant("baseline"), 0, torch.device("cpu"),
+                 tmp_path / "cache", _quiet, 0, 1, None)  # fmt: skip
+    batches = [data.with_twin_pose(b) for b in data.train]
+    batch = {k: torch.cat([b[k] for b in batches]) for k in batches[0]}
+    position = batch["robot_free_position"].numpy()
+    augmented = batch["augmented"].bool().numpy()
+    assert (position[~augmented] >= 0).all() and (position[augmented] >= 0).any()
+    twin = data.store.batch(position[augmented & (position >= 0)], ())
+    rows = augmented & (position >= 0)
+    assert torch.equal(batch["pose_skeleton"][rows], twin["skeleton"])
+    assert torch.equal(batch["pose_skeleton"][~augmented], batch["skeleton"][~augmented])
+    # The twin measures joints the augmented frame's arm hides; nowhere fewer.
+    own = batch["skeleton_visible"][rows][:, -1].bool()
+    read = batch["pose_skeleton_visible"][rows][:, -1].bool()
+    assert (read >= own).all() and int(read.sum()) > int(own.sum())
+    # The loss reads the twin's pose: a current pose equal to it costs nothing there.
+    current = torch.where(read[..., None], twin["skeleton"][:, -1], torch.zeros(()))
+    sub = {k: v[rows] for k, v in batch.items()}
+    assert float(current_pose_loss(current, sub)) < 1e-3
+    plain = {k: v for k, v in sub.items() if not k.startswith("pose_")}
+    assert float(current_pose_loss(current, plain)) < 1e-3  # the joints it measured agree
+    moved = torch.where((read & ~own)[..., None], current + 0.5, current)
+    assert float(current_pose_loss(moved, sub)) > float(current_pose_loss(moved, plain))
+    assert np.isfinite(train_run(manifests, config, "baseline", 0, tmp_path / "run", "cpu",
+                                 tmp_path / "cache", log=_quiet)["final"]["val_err_cm_3s"])  # fmt: skip
 
 
 def test_the_twin_swap_takes_exactly_one_input_from_the_robot_free_sample(manifests, tmp_path):
