@@ -273,6 +273,11 @@ class HMPONet(nn.Module):
         self.feature_mean[i].copy_(mean)
         self.feature_std[i].copy_(std.clamp(min=1e-6))
 
+    def standardised(self, channel: str, features: torch.Tensor) -> torch.Tensor:
+        """``features`` (..., F) of ``channel`` standardised as the network reads them."""
+        i = list(self.encoders).index(channel)
+        return (features.float() - self.feature_mean[i]) / self.feature_std[i]
+
     def encode(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """(B, H, F) features per image channel, from cached ``features_<channel>`` if present."""
         out = {}
@@ -388,10 +393,7 @@ class HMPONet(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         feats = self.encode(batch)
-        parts = [
-            (feats[c] - self.feature_mean[i]) / self.feature_std[i]
-            for i, c in enumerate(self.encoders)
-        ]
+        parts = [self.standardised(c, feats[c]) for c in self.encoders]
         extra = {}
         if self.restorer is not None:
             parts, extra["restored_features"] = self.restore(parts)

@@ -180,7 +180,10 @@ class _Data:
             if needs_twins:
                 frames = sample_frames(source, store)
                 if frames is None:
-                    raise ValueError(f"{needs_twins[0]}: {source} has no frames to pair")
+                    raise ValueError(
+                        f"{needs_twins[0]}: {source} has no frames to pair with robot-free "
+                        f"twins (switch {needs_twins[0]} off for it)"
+                    )
                 augmented = store.meta["augmented"].numpy()
                 if config.loss.twin_consistency:
                     self.twins = twin_samples(frames, augmented)
@@ -248,14 +251,8 @@ class _Data:
             return restored.sum() * 0.0
         channels = model.restored_channels
         targets = self.store.batch(batch["robot_free_position"][rows].cpu().numpy(), channels)
-        names = list(model.encoders)
         target = torch.stack(
-            [
-                (targets[f"features_{c}"].to(device).float() - model.feature_mean[names.index(c)])
-                / model.feature_std[names.index(c)]
-                for c in channels
-            ],
-            dim=2,
+            [model.standardised(c, targets[f"features_{c}"].to(device)) for c in channels], dim=2
         )
         valid = (~batch["history_pad"].bool())[rows].to(restored)
         return restored_features_loss(restored[rows], target, valid)

@@ -216,6 +216,7 @@ def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(ma
         i = names.index(c)
         expected = (batch[f"features_{c}"].float() - model.feature_mean[i]) / model.feature_std[i]
         torch.testing.assert_close(out["restored_features"][:, :, r], expected)
+        torch.testing.assert_close(model.standardised(c, batch[f"features_{c}"]), expected)
 
     # Trained, the restored features of augmented frames are closer to their twins' than the
     # robot's features were (the untrained map's), on the training samples.
@@ -228,22 +229,12 @@ def test_feature_restoration_learns_the_robot_free_features_of_the_same_frame(ma
     twin = next(iter(CachedBatches(store, targets[rows], channels, len(rows))))
     with torch.no_grad():
         restored = trained(next(iter(aug)))["restored_features"]
-    target = torch.stack(
-        [
-            (twin[f"features_{c}"].float() - trained.feature_mean[names.index(c)])
-            / trained.feature_std[names.index(c)]
-            for c in trained.restored_channels
-        ],
-        dim=2,
-    )
     raw = next(iter(aug))
-    before = torch.stack(
-        [
-            (raw[f"features_{c}"].float() - trained.feature_mean[names.index(c)])
-            / trained.feature_std[names.index(c)]
-            for c in trained.restored_channels
-        ],
-        dim=2,
+    target, before = (
+        torch.stack(
+            [trained.standardised(c, b[f"features_{c}"]) for c in trained.restored_channels], 2
+        )
+        for b in (twin, raw)
     )
     valid = (~raw["history_pad"].bool()).float()
     assert restored_features_loss(restored, target, valid) < restored_features_loss(
