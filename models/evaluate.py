@@ -381,7 +381,15 @@ def _backbone_note(config: Config) -> str:
     else:
         origin = "random initialisation"
     mode = "trained end to end" if b.is_trainable() else "frozen (features cached)"
-    return f"ResNet-18 width {b.width}, {b.features}-d features, {origin}, {mode}"
+    note = f"ResNet-18 width {b.width}, {b.features}-d features, {origin}, {mode}"
+    if config.network.restore_features:
+        readers = {"restorer": "the restoration map alone", "network": "the network too"}
+        note += (
+            "; colour and depth features restored towards the frame without the robot "
+            f"(network.restore_features; occlusion channels read by "
+            f"{readers.get(config.network.occlusion_features, config.network.occlusion_features)})"
+        )
+    return note
 
 
 def build_parser() -> argparse.ArgumentParser:
