@@ -129,10 +129,17 @@ class SampleStore:
         keep = self.folds == fold if split == "val" else self.folds != fold
         return np.flatnonzero(keep)
 
-    def batch(self, idx: np.ndarray | torch.Tensor, channels: Sequence[str]) -> dict:
-        """The samples ``idx`` as one batch, with ``features_<c>`` for image channels ``c``."""
+    def batch(
+        self,
+        idx: np.ndarray | torch.Tensor,
+        channels: Sequence[str],
+        fields: Sequence[str] | None = None,
+    ) -> dict:
+        """The samples ``idx`` as one batch, with ``features_<c>`` for image channels ``c``;
+        of the other fields only ``fields`` when given (a lookup needing a few)."""
         idx = torch.as_tensor(np.asarray(idx), dtype=torch.long)
-        out = {k: v[idx] for k, v in self.meta.items()}
+        keys = self.meta if fields is None else fields
+        out = {k: self.meta[k][idx] for k in keys}
         for c in channels:
             out[f"features_{c}"] = self.features[c][idx].float()
         return out

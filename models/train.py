@@ -232,7 +232,7 @@ class _Data:
         own = batch["robot_free_position"] < 0
         positions = torch.where(own, torch.zeros_like(own, dtype=torch.long),
                                 batch["robot_free_position"].long())  # fmt: skip
-        twin = self.store.batch(positions.numpy(), ())
+        twin = self.store.batch(positions.numpy(), (), ("skeleton", "skeleton_visible"))
         keep = own.view(-1, 1, 1)
         return dict(
             batch,
@@ -250,7 +250,8 @@ class _Data:
         if len(rows) == 0:
             return restored.sum() * 0.0
         channels = model.restored_channels
-        targets = self.store.batch(batch["robot_free_position"][rows].cpu().numpy(), channels)
+        positions = batch["robot_free_position"][rows].cpu().numpy()
+        targets = self.store.batch(positions, channels, fields=())
         target = torch.stack(
             [model.standardised(c, targets[f"features_{c}"].to(device)) for c in channels], dim=2
         )
