@@ -42,7 +42,7 @@ def _project(x, y, z, fx, fy, cx, cy, k1, k2):
     return fx * xn + cx, fy * yn + cy
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box, write_face):
     """Scan-convert one screen-space triangle into the buffers; grow ``box`` (x0, y0, x1, y1).
     ``write_face`` False leaves ``fbuf`` alone (a depth-only layer: the same depths).
@@ -125,20 +125,18 @@ def _fill_triangle(x0, y0, iz0, x1, y1, iz1, x2, y2, iz2, face, zbuf, fbuf, box,
         by0 = min(by0, y)
         by1 = y
         row = np.float32(a_z * lo + b_z * y + c_z)
-        zspan = zbuf[y, lo : hi + 1]
+        # Indexed in place: a span view per row costs more than a small triangle's pixels.
         if write_face:
-            fspan = fbuf[y, lo : hi + 1]
             for i in range(hi + 1 - lo):
                 iz = row + step * np.float32(i)
-                old = zspan[i]
-                nearer = iz > old
-                zspan[i] = iz if nearer else old
-                fspan[i] = face if nearer else fspan[i]
+                if iz > zbuf[y, lo + i]:
+                    zbuf[y, lo + i] = iz
+                    fbuf[y, lo + i] = face
         else:
             for i in range(hi + 1 - lo):
                 iz = row + step * np.float32(i)
-                old = zspan[i]
-                zspan[i] = iz if iz > old else old
+                if iz > zbuf[y, lo + i]:
+                    zbuf[y, lo + i] = iz
     if any_inside:
         box[0] = min(box[0], bx0)
         box[1] = min(box[1], by0)
