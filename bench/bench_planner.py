@@ -114,7 +114,7 @@ def _peer(scene, model, planner, cfg, seed: int, max_time: float = 5.0):
             for o in range(len(static)):
                 if allowed[b, o] and box_box_overlap(
                     c[b], R[b], half[b], static.centers[o], static.rotations[o],
-                    static.half_extents[o], g, g, False,
+                    static.half_extents[o], g, g, 0.0,
                 ) > 0:  # fmt: skip
                     return True
             for k in range(len(seg)):

@@ -21,9 +21,20 @@ import numpy as np
 from numba import njit
 
 from .arm_model import ArmModel
-from .geometry import WORK_SIZE, Boxes, box_box_overlap, segment_box_distance
+from .geometry import (
+    WORK_SIZE,
+    Boxes,
+    bounding_radii,
+    box_box_overlap,
+    point_segment_distance,
+    segment_box_distance,
+)
 from .human import HumanMotion
 from .trajectory import Trajectory
+
+# Metres a distance bound must clear the smallest distance by before a pair is skipped, far
+# above the bound's rounding: a skipped pair could never have changed the minimum.
+_BOUND_SLACK = 1e-9
 
 
 @njit(cache=True)
@@ -36,6 +47,7 @@ def _min_distances(centers, rots, half, oc, oR, oh, allowed, seg, radius, d_stat
     x = np.empty(3)
     n = np.empty(3)
     work = np.empty(WORK_SIZE)
+    rb = bounding_radii(half)
     for s in range(S):
         ds = np.inf
         dh = np.inf
@@ -43,12 +55,18 @@ def _min_distances(centers, rots, half, oc, oR, oh, allowed, seg, radius, d_stat
             for o in range(n_obs):
                 if not allowed[b, o]:
                     continue
+                # A pair whose gap exceeds the smallest so far cannot lower it: stop early.
                 v = box_box_overlap(
-                    centers[s, b], rots[s, b], half[b], oc[o], oR[o], oh[o], g_t, g_r
+                    centers[s, b], rots[s, b], half[b], oc[o], oR[o], oh[o], g_t, g_r, ds
                 )
                 if -v < ds:
                     ds = -v
             for k in range(K):
+                # The bounding sphere bounds the distance from below: a bone clear of the
+                # smallest distance so far (with room for rounding) cannot lower it.
+                near = point_segment_distance(centers[s, b], seg[s, k, 0], seg[s, k, 1])
+                if near - rb[b] - radius > dh + _BOUND_SLACK:
+                    continue
                 sd, _ = segment_box_distance(
                     seg[s, k, 0], seg[s, k, 1], centers[s, b], rots[s, b], half[b], x, n, work
                 )

@@ -48,7 +48,7 @@ def _static_kernel(centers, rots, half, oc, oR, oh, allowed, sample_w, wrench):
                 if point_box_distance(centers[s, b], oc[o], oR[o], oh[o]) >= rb[b]:
                     continue
                 d = box_box_overlap(
-                    centers[s, b], rots[s, b], half[b], oc[o], oR[o], oh[o], g_t, g_r, False
+                    centers[s, b], rots[s, b], half[b], oc[o], oR[o], oh[o], g_t, g_r, 0.0
                 )
                 if d <= 0.0:
                     continue

@@ -51,13 +51,15 @@ def _axis_overlap(kx, ky, kz, R1, h1, R2, h2, tx, ty, tz):
 
 
 @njit(cache=True)
-def box_box_overlap(c1, R1, h1, c2, R2, h2, g_t, g_r, need_gap=True):
+def box_box_overlap(c1, R1, h1, c2, R2, h2, g_t, g_r, enough=np.inf):
     """Signed SAT overlap of box 1 (c1, R1 columns = axes, h1 half extents) and box 2.
 
     Returns the penetration depth (> 0) or minus the largest axis gap (<= 0). When > 0, ``g_t``
     and ``g_r`` (3,) receive the gradient of the depth w.r.t. box 1's translation and rotation
     (the gradient of the active axis' overlap, exact almost everywhere); otherwise zeros.
-    With ``need_gap=False`` a separated pair returns the first gap found (any value <= 0).
+    The first axis gap larger than ``enough`` is returned at once (as minus that gap): 0 for
+    callers that only ask whether the boxes overlap, a running minimum for those that want
+    the smallest gap of many pairs (the largest gap is never below one axis' gap).
     """
     tx = c2[0] - c1[0]
     ty = c2[1] - c1[1]
@@ -92,7 +94,7 @@ def box_box_overlap(c1, R1, h1, c2, R2, h2, g_t, g_r, need_gap=True):
                 ov = _axis_overlap(kx, ky, kz, R1, h1, R2, h2, tx, ty, tz)
                 if -ov > gap:
                     gap = -ov
-                    if ov < 0.0 and not need_gap:
+                    if gap > enough:
                         return ov
                 if ov < best:
                     best = ov
@@ -186,6 +188,7 @@ def overlap_matrix(centers, rotations, half, other_c, other_R, other_h):
                     other_h[o],
                     g_t,
                     g_r,
+                    0.0,
                 )
                 out[s, b, o] = v > 0.0
     return out
