@@ -16,7 +16,8 @@ The planner and the augmentation with each robot: ``replan_ms_median`` and ``suc
 ``N_SCENES`` seeded scenes fitted to the robot, ``SceneParams.for_robot``, with the walking
 person passing the gripper's path) and ``augment_frames_per_s`` (``hmpo augment --robot``'s
 stages, serial, on a small demo dataset built once under ``runs/bench/robots_demo``: frames
-over the job's wall time).
+over the job's wall time, the fastest of ``AUGMENT_ROUNDS`` rounds that augment with every
+robot in turn; ``ratio_to_fetch_augment_frames_per_s``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ BATCH = 1024
 N_CONFIGS = 8
 REPEATS = 5
 N_SCENES = 8
+AUGMENT_ROUNDS = 3
 DEMO_DIR = os.path.join("runs", "bench", "robots_demo")
 
 
@@ -199,6 +201,22 @@ def _augment_figures(name: str) -> dict:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def _augment_rounds() -> dict[str, dict]:
+    """Per robot, the fastest of AUGMENT_ROUNDS augmentations; each round augments with every
+    robot in turn (timed one robot after the other, the host's drift moved the PR2's ratio
+    between 0.48x and 0.58x over three runs in one hour)."""
+    best: dict[str, dict] = {}
+    for _ in range(AUGMENT_ROUNDS):
+        for name in ROBOTS:
+            figures = _augment_figures(name)
+            kept = best.get(name)
+            if kept is not None and kept["augment_frames"] != figures["augment_frames"]:
+                raise RuntimeError(f"{name}: the augmentation's frame count changed between rounds")
+            if kept is None or figures["augment_frames_per_s"] > kept["augment_frames_per_s"]:
+                best[name] = figures
+    return best
+
+
 def run() -> dict:
     from hmpo.robot import load_robot
 
@@ -212,7 +230,8 @@ def run() -> dict:
         per_robot[name]["fk_configs_per_s"] = rate
     for name in ROBOTS:
         per_robot[name].update(_planning_figures(name))
-        per_robot[name].update(_augment_figures(name))
+    for name, figures in _augment_rounds().items():
+        per_robot[name].update(figures)
     fetch = per_robot["fetch"]
     for figures in per_robot.values():
         figures["ratio_to_fetch_fk_configs_per_s"] = (
@@ -220,6 +239,9 @@ def run() -> dict:
         )
         figures["ratio_to_fetch_render_crop224_ms"] = (
             figures["render_crop224_ms"] / fetch["render_crop224_ms"]
+        )
+        figures["ratio_to_fetch_augment_frames_per_s"] = (
+            figures["augment_frames_per_s"] / fetch["augment_frames_per_s"]
         )
     return {"robots": per_robot, "load_average": [load_start, load_average()]}
 
