@@ -158,3 +158,32 @@ def test_slab_prefilter_never_rejects_a_near_segment():
             rejected += 1
             assert segment_box(p0, p1, c, R, h)[0] > pad
     assert rejected > 200
+
+
+def test_certificate_minimum_is_every_pairs_minimum():
+    # The certificate's kernel stops a pair's SAT early and skips far bones: its per-sample
+    # minima must still be the minimum over every pair, computed pair by pair in full.
+    from hmpo.planner.checks import _min_distances
+
+    rng = np.random.default_rng(11)
+    n_samples, n_boxes, n_obs, n_bones = 12, 7, 9, 5
+    rows = [[_random_box(rng, 0.3) for _ in range(n_boxes)] for _ in range(n_samples)]
+    c = np.array([[b[0] for b in row] for row in rows])
+    R = np.array([[b[1] for b in row] for row in rows])
+    h = np.array([b[2] for b in rows[0]])
+    other = [_random_box(rng, 0.6) for _ in range(n_obs)]
+    oc, oR, oh = (np.array([b[k] for b in other]) for k in range(3))
+    allowed = rng.random((n_boxes, n_obs)) < 0.5
+    seg = rng.normal(size=(n_samples, n_bones, 2, 3)) * 0.9
+    radius = 0.05
+    ds, dh = np.empty(n_samples), np.full(n_samples, np.inf)
+    _min_distances(c, R, h, oc, oR, oh, allowed, seg, radius, ds, dh)
+    for s in range(n_samples):
+        gaps = [-box_box(c[s, b], R[s, b], h[b], oc[o], oR[o], oh[o])[0]
+                for b in range(n_boxes) for o in range(n_obs) if allowed[b, o]]  # fmt: skip
+        bones = [segment_box(seg[s, k, 0], seg[s, k, 1], c[s, b], R[s, b], h[b])[0] - radius
+                 for b in range(n_boxes) for k in range(n_bones)]  # fmt: skip
+        assert ds[s] == min(gaps)
+        assert dh[s] == min(bones)
+    assert (ds < 0).any() and (ds > 0).any()  # penetrating and separated samples both drawn
+    assert (dh < 0).any() and (dh > 0).any()
