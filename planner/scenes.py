@@ -32,6 +32,7 @@ import numpy as np
 from hmpo.skeletons import KINECT_V2
 
 from .arm_model import ArmModel
+from .checks import sample_distances
 from .geometry import Boxes, box_box, overlap_matrix
 from .human import HumanMotion
 
@@ -438,20 +439,13 @@ def ends_clear(model, ref, q_start, q_goal, duration, human: HumanMotion, cleara
 def _clear_during(model, ref, q, human: HumanMotion, t0: float, t1: float, clearance) -> bool:
     """Whether the person keeps ``clearance`` beyond a 0.08 m body radius from the arm held at
     ``q`` over [t0, t1] (11 instants)."""
-    from .geometry import segment_box
-
-    bones = np.asarray(human.bones)
-    poses = model.box_poses(q[None], ref)
-    for t in np.linspace(t0, t1, 11):
-        j = human.at(np.array([t]))[0]
-        for a, b in bones:
-            for k in range(len(model.box_half)):
-                d = segment_box(
-                    j[a], j[b], poses.centers[0, k], poses.rotations[0, k], model.box_half[k]
-                )[0]
-                if d < 0.08 + clearance:
-                    return False
-    return True
+    times = np.linspace(t0, t1, 11)
+    held = np.repeat(np.asarray(q, dtype=np.float64)[None], len(times), axis=0)
+    no_obstacles = np.zeros((len(model.box_half), 0), dtype=bool)
+    _, nearest = sample_distances(
+        model, ref, held, Boxes.empty(), no_obstacles, human.at(times), human.bones, 0.0
+    )
+    return bool(np.all(nearest >= 0.08 + clearance))
 
 
 def _place_near_path(rng, model, ref, q_start, q_goal, duration, joints, ts, p: SceneParams):
