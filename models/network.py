@@ -62,7 +62,7 @@ from hmpo.models.pose import (
     observed_mask,
 )
 from hmpo.models.resnet import ResNet18, load_torchvision_weights
-from hmpo.models.variants import Variant
+from hmpo.models.variants import OCCLUSION_CHANNELS, SCENE_CHANNELS, Variant
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -82,7 +82,7 @@ _BLEND_SLOTS = 8
 _BLEND_SCALE = 5.0
 # The channels the robot is drawn into, whose features the restoration map corrects (the
 # occlusion channels show the robot alone: nothing to see through there).
-RESTORED_CHANNELS = ("colour", "depth")
+RESTORED_CHANNELS = SCENE_CHANNELS
 # The image pose's crop inputs: the window's centre ray (2), its side and 1 / side (depth ~
 # person size / side).
 _CROP_INPUTS = 4
@@ -189,7 +189,7 @@ class HMPONet(nn.Module):
         self.read_channels = tuple(
             c
             for c in self.encoders
-            if network.occlusion_features == "network" or not c.startswith("occlusion_")
+            if network.occlusion_features == "network" or c not in OCCLUSION_CHANNELS
         )
         n_read = n_feat * len(self.read_channels)
         in_dim = (

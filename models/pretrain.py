@@ -52,7 +52,7 @@ from hmpo.models.config import Config, DataConfig, load_config
 from hmpo.models.data import collate, dataset_name, make_dataset, source_digest, twin_samples
 from hmpo.models.network import ImageEncoder
 from hmpo.models.probe import probe_targets
-from hmpo.models.variants import IMAGE_CHANNELS
+from hmpo.models.variants import IMAGE_CHANNELS, OCCLUSION_CHANNELS
 
 FORMAT = "hmpo-pretrained-encoders"
 FORMAT_VERSION = 1
@@ -262,7 +262,7 @@ def proxy_loss(
 def sees_through(channel: str, see_through: bool) -> bool:
     """Whether ``channel``'s encoder learns the robot-free image (``--see-through``): the
     colour and depth channels do, the occlusion channels (the robot alone) never."""
-    return see_through and not channel.startswith("occlusion")
+    return see_through and channel not in OCCLUSION_CHANNELS
 
 
 def robot_free_rows(dataset) -> np.ndarray:

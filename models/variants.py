@@ -9,7 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-IMAGE_CHANNELS = ("colour", "depth", "occlusion_colour", "occlusion_depth")
+# The images the robot is drawn into, and those of the robot alone (what it hides).
+SCENE_CHANNELS = ("colour", "depth")
+OCCLUSION_CHANNELS = ("occlusion_colour", "occlusion_depth")
+IMAGE_CHANNELS = SCENE_CHANNELS + OCCLUSION_CHANNELS
 ALL_CHANNELS = IMAGE_CHANNELS + ("skeleton",)
 
 
@@ -30,7 +33,7 @@ class Variant:
         return "skeleton" in self.channels
 
 
-_BASE = ("colour", "depth")
+_BASE = SCENE_CHANNELS
 
 VARIANTS: dict[str, Variant] = {
     v.name: v
@@ -42,7 +45,7 @@ VARIANTS: dict[str, Variant] = {
         Variant(
             "occlusion_colour_depth",
             "Occlusion Color + Depth",
-            _BASE + ("occlusion_colour", "occlusion_depth"),
+            _BASE + OCCLUSION_CHANNELS,
         ),
         Variant(
             "occlusion_colour_skeleton",
